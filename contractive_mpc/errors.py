@@ -20,3 +20,7 @@ class IllPosedTerminalWeightError(ContractiveMPCError, ValueError):
 
 class SolverNotSupportedError(ContractiveMPCError, ValueError):
     """The requested solver cannot take the problem class (for example OSQP and an SOCP)."""
+
+
+class NonFinitePredictionError(ContractiveMPCError, FloatingPointError):
+    """The nonlinear prediction over the horizon is not finite (the model diverges)."""

@@ -284,9 +284,9 @@ def lesson_01() -> list[Cell]:
         The first move sits on the torque bound. The multiplier $\lambda_i \ge 0$ of
         $\tilde u_i \le \bar u - u^r_i$ is the sensitivity of the optimal cost to that bound:
         raising $\bar u$ by $\delta$ lowers $\mathcal J^*$ by about $\sum_i \lambda_i\,\delta$. Read the
-        duals from the constraints (`ctrl.dual(label)` returns the first constraint of a group, here the
-        *lower* bound, so we take both from `ctrl.constraints["U"]`), then check the prediction by
-        solving again with a 0.01 N m larger bound.
+        duals from the constraints themselves (`ctrl.constraints["U"]` holds the lower and the upper
+        bound) or with `ctrl.dual("U")`, which stacks the group: `[lower, upper]`. Then check the
+        prediction by solving again with a 0.01 N m larger bound.
         """),
         code("""
             from dataclasses import replace
@@ -294,7 +294,8 @@ def lesson_01() -> list[Cell]:
             lower, upper = ctrl.constraints["U"]
             print("dual of the lower bound:", lower.dual_value[:, 0])
             print("dual of the upper bound:", upper.dual_value[:, 0])
-            print("ctrl.dual('U') is the first of the group, the lower bound:", np.allclose(ctrl.dual("U"), lower.dual_value))
+            print("ctrl.dual('U') stacks [lower, upper]:", np.allclose(ctrl.dual("U"), [lower.dual_value, upper.dual_value]))
+            assert np.allclose(ctrl.dual("U"), [lower.dual_value, upper.dual_value])
 
             delta = 0.01
             wider = cm.PlainNMPC(cm.DiscreteModel(cm.Pendulum(replace(p, torque_limit=p.torque_limit + delta))),

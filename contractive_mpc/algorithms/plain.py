@@ -29,13 +29,18 @@ import numpy as np
 
 from ..cost import TerminalWeights, quadratic_cost, weight_factor
 from ..discretization import DiscreteModel
-from ..errors import InvalidInputError, SolverNotSupportedError
+from ..errors import InvalidInputError, NonFinitePredictionError, SolverNotSupportedError
 from ..linearization import Linearization, linearize_rollout
 from ..validation import as_array, positive_int, weight_matrix
+from .clarabel_program import ClarabelProgram
 from .result import SolveResult
 
 SOLVERS = ("CLARABEL", "SCS", "OSQP")
 CONE_SOLVERS = ("CLARABEL", "SCS")
+#: How a solve reaches the solver: "direct" updates a compiled Clarabel problem in place
+#: (:class:`~contractive_mpc.algorithms.clarabel_program.ClarabelProgram`), "cvxpy" calls
+#: ``Problem.solve``; "auto" is "direct" for CLARABEL and "cvxpy" for the others.
+BACKENDS = ("auto", "direct", "cvxpy")
 
 # Clarabel's defaults (1e-8) declare "AlmostSolved" (cvxpy: optimal_inaccurate) on about
 # 1 % of the Sec. 5.2 steps of the tube problem, whose residuals stall near 5e-8: measured
@@ -56,15 +61,14 @@ ACTIVE_DUAL_TOL = 1e-5
 
 
 def assign(parameter: cp.Parameter, value) -> None:
-    """Set a Parameter's value unless it already holds exactly that value.
+    """Set a Parameter's value without cvxpy's validation.
 
-    cvxpy validates every assignment (about 60 microseconds each); the residual, the bounds
-    ``J0`` and ``J0^Delta`` and often the input bounds do not change between the inner
-    iterations of Algorithm 2 or between steps at rest.
+    ``parameter.value = ...`` checks shape, sign and finiteness at about 60 microseconds a
+    call, eight to eleven calls a solve. The values set here are computed by the package
+    from validated inputs, with the Parameter's shape, and the linearization is checked
+    finite once (``PlainNMPC._set_linearization``), so the check would only repeat.
     """
-    old = parameter.value
-    if old is None or np.shape(old) != np.shape(value) or not np.array_equal(old, value):
-        parameter.value = value
+    parameter.save_value(np.asarray(value, dtype=float).reshape(parameter.shape))
 
 
 class PlainNMPC:
@@ -90,8 +94,12 @@ class PlainNMPC:
     solver : {"CLARABEL", "SCS", "OSQP"}, optional
         The solver, by name. OSQP takes quadratic programs only.
     solver_options : dict, optional
-        Passed to the solver through ``Problem.solve``, over the package's defaults
-        (``DEFAULT_SOLVER_OPTIONS``).
+        Solver settings by name, over the package's defaults (``DEFAULT_SOLVER_OPTIONS``).
+    backend : {"auto", "direct", "cvxpy"}, optional
+        "direct" (CLARABEL only) compiles the problem once and updates Clarabel's data in
+        place at every solve (:class:`~contractive_mpc.algorithms.clarabel_program.ClarabelProgram`,
+        the same problem and solution, a third of the time at N = 3); "cvxpy" calls
+        ``problem.solve`` every time. "auto": "direct" for CLARABEL, else "cvxpy".
 
     Attributes
     ----------
@@ -106,7 +114,7 @@ class PlainNMPC:
     needs_cone = False
 
     def __init__(self, model: DiscreteModel, Q, R, *, horizon: int = 3, terminal="dare",
-                 solver: str = "CLARABEL", solver_options: dict | None = None):
+                 solver: str = "CLARABEL", solver_options: dict | None = None, backend: str = "auto"):
         if not isinstance(model, DiscreteModel):
             raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
         self.model = model
@@ -118,6 +126,8 @@ class PlainNMPC:
         self.P, self._L_P = self._terminal_weight(model.model.equilibrium_state())
         self.solver = self._check_solver(solver)
         self.solver_options = {**DEFAULT_SOLVER_OPTIONS[self.solver], **(solver_options or {})}
+        self.backend = self._check_backend(backend)
+        self._program: ClarabelProgram | None = None  # compiled at the first direct solve
         self.u_lower = np.asarray(model.model.input_lower, dtype=float)
         self.u_upper = np.asarray(model.model.input_upper, dtype=float)
         self._L_Q, self._L_R = weight_factor(self.Q), weight_factor(self.R)
@@ -135,6 +145,16 @@ class PlainNMPC:
                 f"constraints ((15) J <= J0 is a convex quadratic constraint). Use one of {CONE_SOLVERS}."
             )
         return name
+
+    def _check_backend(self, backend: str) -> str:
+        if backend not in BACKENDS:
+            raise InvalidInputError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        if backend == "auto":
+            return "direct" if self.solver == "CLARABEL" else "cvxpy"
+        if backend == "direct" and self.solver != "CLARABEL":
+            raise SolverNotSupportedError(f"backend: 'direct' drives CLARABEL only, got solver {self.solver!r}; "
+                                          "use backend='cvxpy'")
+        return backend
 
     def _build(self) -> None:
         N, nx, nu = self.horizon, self.model.nx, self.model.nu
@@ -158,6 +178,10 @@ class PlainNMPC:
                             + cp.sum_squares((self.du + self.e_u) @ self._L_R.T))
         self.terminal_term = cp.sum_squares(self.L_P @ self.dx[N] + self.L_P_e_N)
         self.J = self.stage_terms + self.terminal_term  # eq. (12)
+        # The same cost as one stacked residual, J = |cost_residual|^2 (for the cone form of (15)).
+        self.cost_residual = cp.hstack([cp.vec((self.dx[:N] + self.e_x) @ self._L_Q.T, order="C"),
+                                        cp.vec((self.du + self.e_u) @ self._L_R.T, order="C"),
+                                        self.L_P @ self.dx[N] + self.L_P_e_N])
 
         self.constraints: dict[str, list[cp.Constraint]] = {
             "(14) initial state": [self.dx[0] == 0],  # x~_{k|k} = x_k - x^r_{k|k} = 0
@@ -170,6 +194,8 @@ class PlainNMPC:
             for con in group:
                 con.set_label(label)
         self.problem = cp.Problem(cp.Minimize(self.J), [c for group in self.constraints.values() for c in group])
+        if not self.problem.is_dcp(dpp=True):  # a defect of the class, not of the input
+            raise RuntimeError(f"{type(self).__name__}: the problem is not DPP; cvxpy would recompile it every step")
 
     def _extra_constraints(self) -> dict[str, list[cp.Constraint]]:
         """Constraints a subclass adds to (14); none for the plain problem."""
@@ -193,6 +219,10 @@ class PlainNMPC:
 
     def _set_linearization(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> None:
         N, nx = self.horizon, self.model.nx
+        if not (np.all(np.isfinite(lin.x)) and np.all(np.isfinite(lin.A)) and np.all(np.isfinite(lin.B_u))):
+            raise NonFinitePredictionError(
+                "the nonlinear prediction from x_k under the warm start u^0 (16) is not finite: the model "
+                f"diverges within the horizon (N = {N}); the state or the inputs are outside the model's range")
         self._update_terminal(lin)
         assign(self.A_stack, lin.A.reshape(N * nx, nx))
         assign(self.B_stack, lin.B_u.reshape(N * nx, -1))
@@ -208,7 +238,7 @@ class PlainNMPC:
         P, L_P = self._terminal_weight(lin.x[-1])
         if P is not self.P:
             self.P, self._L_P = P, L_P
-            self.L_P.value = L_P
+            assign(self.L_P, L_P)
 
     def nominal_cost(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> float:
         """Cost (12) of the linearization trajectory itself (``du = 0``); ``J0(k)`` at ``u^0``."""
@@ -229,6 +259,18 @@ class PlainNMPC:
         return {"J0": self.nominal_cost(lin, x_ref, u_ref)}
 
     def _optimize(self) -> str:
+        """Solve the problem with the current Parameter values; return cvxpy's status name."""
+        if self.backend == "direct":
+            if self._program is None:  # compiled once, after the Parameters have values
+                self._program = ClarabelProgram(self.problem, self.solver_options)
+            try:
+                status = self._program.solve()
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except BaseException as exc:  # a Rust panic arrives as a BaseException
+                return f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0][:200]
+            self._objective = self._program.value
+            return status
         try:
             with warnings.catch_warnings():
                 # "Solution may be inaccurate": the status says it, and _accept decides.
@@ -237,19 +279,24 @@ class PlainNMPC:
                 self.problem.solve(solver=self.solver, enforce_dpp=True, **self.solver_options)
         except cp.SolverError as exc:
             return f"solver_error: {exc}".splitlines()[0][:200]
+        self._objective = self.problem.value
         return str(self.problem.status)
 
+    def _bound_roots(self) -> dict[str, cp.Parameter]:
+        """Constraints written as ``|r| <= sqrt(bound)``, with the Parameter holding the root.
+
+        None for the plain problem; (15) and (21) in the subclasses.
+        """
+        return {}
+
     def active_constraints(self) -> tuple[str, ...]:
-        """Labels of the contractive constraints whose multiplier is positive at the last solve."""
+        """Labels of (15), (21) and U when their multiplier is positive at the last solve."""
         out = []
-        for label in ("(15)", "(21)"):
-            for con in self.constraints.get(label, []):
-                dual = con.dual_value
+        for label in ("(15)", "(21)", "U"):
+            if label in self.constraints:
+                dual = self.dual(label)
                 if dual is not None and float(np.max(dual)) > ACTIVE_DUAL_TOL:
                     out.append(label)
-        lo, hi = self.constraints["U"]
-        if any(c.dual_value is not None and np.max(c.dual_value) > ACTIVE_DUAL_TOL for c in (lo, hi)):
-            out.append("U")
         return tuple(out)
 
     def _solve_linearized(self, lin, x_ref, u_ref, bounds) -> tuple[str, dict]:
@@ -258,7 +305,7 @@ class PlainNMPC:
         status = self._optimize()
         if not self._accept(status):
             return status, extra
-        extra.update(u=lin.u + self.du.value, x=lin.x + self.dx.value, J=float(self.problem.value),
+        extra.update(u=lin.u + self.du.value, x=lin.x + self.dx.value, J=float(self._objective),
                      active=self.active_constraints())
         return status, extra
 
@@ -331,10 +378,31 @@ class PlainNMPC:
                            fallback=True, solve_time=time.perf_counter() - start, **fields)
 
     def dual(self, label: str) -> np.ndarray | float | None:
-        """Dual value of a labelled constraint (the first of its group) after a solve."""
+        """Multipliers of a labelled group of constraints at the last solve.
+
+        Parameters
+        ----------
+        label : str
+            A key of :attr:`constraints`, e.g. ``"U"``, ``"(15)"``.
+
+        Returns
+        -------
+        numpy.ndarray or float or None
+            The group's dual values stacked along a new first axis when it has several
+            constraints (``"U"``: ``[lower, upper]``, shape (2, N, nu); the LTV model:
+            (N, nx)), the single constraint's otherwise; ``None`` before a solve. For (15)
+            and (21), written as cones ``|r| <= sqrt(bound)``, the multiplier ``mu / (2 sqrt(bound))``
+            of the paper's form ``J <= bound``.
+        """
         if label not in self.constraints:
             raise KeyError(f"label: expected one of {list(self.constraints)}, got {label!r}")
-        return self.constraints[label][0].dual_value
+        values = [c.dual_value for c in self.constraints[label]]
+        if any(v is None for v in values):
+            return None
+        root = self._bound_roots().get(label)
+        if root is not None:
+            return float(values[0]) / (2.0 * max(float(root.value), 1e-12))
+        return np.stack([np.asarray(v, dtype=float) for v in values]) if len(values) > 1 else values[0]
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(N={self.horizon}, solver={self.solver!r})"

@@ -35,6 +35,12 @@ with ``L = L_Q`` for the stages and ``L_P`` for the terminal state. Each term is
 square of a non-negative convex function of ``du``, so ``J^Delta`` is convex (DCP and
 DPP) and (21) ``J^Delta(k) <= J0^Delta(k)`` is a second-order cone constraint.
 ``J0^Delta(k)`` is the same expression at ``du = 0``.
+
+As for (15) (:mod:`~contractive_mpc.algorithms.contractive`), ``J^Delta = |v|^2`` for the
+stacked vector ``v = (|L_Q x^_i - ..| + |L_Q w_i|)_i, |L_R (u - u_ref)|, |L_P ..| + |L_P w_N|``,
+so (21) is written ``|v| <= sqrt(J0^Delta)``: N + 1 small cones for the stage norms and
+one for ``|v|``, instead of a cone and an epigraph per squared term (at N = 50 the
+literal form took 4.9x the time of N = 10; measured).
 """
 
 from __future__ import annotations
@@ -120,15 +126,23 @@ class TubeRobustNMPC(ContractiveNMPC):
         N = self.horizon
         # |L_Q w_i| for the stages and |L_P w_N| for the terminal state.
         self.tube_weight = cp.Parameter(N + 1, nonneg=True, name="tube_weight")
-        self.J0_delta = cp.Parameter(nonneg=True, name="J0_delta")
-        # ( |L_Q (x^_i - x_ref,i)| + |L_Q w_i| )^2 for every stage at once: one vector expression
+        self.sqrt_J0_delta = cp.Parameter(nonneg=True, name="sqrt_J0_delta")
+        # |L_Q (x^_i - x_ref,i)| + |L_Q w_i| for every stage at once: one vector expression
         # keeps the DPP compilation linear in N (N separate terms took 60 s and 16 GB at N = 50).
-        stage_norms = cp.norm((self.dx[:N] + self.e_x) @ self._L_Q.T, 2, axis=1)
-        stages = cp.sum(cp.square(stage_norms + self.tube_weight[:N]))
-        terminal = cp.square(cp.norm(self.L_P @ self.dx[N] + self.L_P_e_N) + self.tube_weight[N])
-        self.J_delta = stages + cp.sum_squares((self.du + self.e_u) @ self._L_R.T) + terminal
-        constraints["(21)"] = [self.J_delta <= self.J0_delta]
+        stages = cp.norm((self.dx[:N] + self.e_x) @ self._L_Q.T, 2, axis=1) + self.tube_weight[:N]
+        terminal = cp.norm(self.L_P @ self.dx[N] + self.L_P_e_N) + self.tube_weight[N]
+        # |L_R (u - u_ref)| in one entry: every entry of v is then a non-negative convex expression,
+        # so |v| is convex by the composition rule (|.| increases in non-negative arguments).
+        inputs = cp.norm(cp.vec((self.du + self.e_u) @ self._L_R.T, order="C"))
+        self.worst_case_residual = cp.hstack([stages, cp.reshape(inputs, (1,), order="C"),
+                                              cp.reshape(terminal, (1,), order="C")])
+        self.J_delta = cp.sum_squares(self.worst_case_residual)  # J^Delta of the module docstring, for reading
+        # (21) J^Delta(k) <= J0^Delta(k), as |v| <= sqrt(J0^Delta(k)).
+        constraints["(21)"] = [cp.norm(self.worst_case_residual) <= self.sqrt_J0_delta]
         return constraints
+
+    def _bound_roots(self) -> dict[str, cp.Parameter]:
+        return {**super()._bound_roots(), "(21)": self.sqrt_J0_delta}
 
     def tube(self, lin: Linearization) -> np.ndarray:
         """Half-widths (N + 1, nx) of the outer tube along ``lin`` (cached for the last one)."""
@@ -158,7 +172,7 @@ class TubeRobustNMPC(ContractiveNMPC):
         extra = super()._prepare(lin, x_ref, u_ref, bounds)
         width = self.tube(lin)
         assign(self.tube_weight, self._tube_weights(width))
-        assign(self.J0_delta, bounds["J0_delta"])
+        assign(self.sqrt_J0_delta, np.sqrt(bounds["J0_delta"]))
         extra["width"] = width
         return extra
 
