@@ -6,8 +6,14 @@ Run from the repository root::
     PYTHONPATH=. .venv/bin/python benchmarks/bench_algorithms.py --horizons 3,5,10,20   # section 4 without N = 50
     PYTHONPATH=. .venv/bin/python benchmarks/bench_algorithms.py --profile plain   # cProfile of one run
 
-Memory: the first compilation of the tube problem (tube, iterated) at N = 50 peaks at about 16.5 GB;
-section 4 skips those cases when less than ``BIG_COMPILE_GB`` is available.
+Memory: the first compilation of the tube problem (tube, iterated) at N = 50 peaks at about 1.4 GB
+since J^Delta is one vector expression (16.5 GB before); section 4 skips those cases when less than
+``BIG_COMPILE_GB`` is available.
+
+Backends: sections 1 and 4 time every algorithm with both ways of reaching Clarabel, the
+package's default ``backend="direct"`` (``ClarabelProgram``: data updated in place) and
+``backend="cvxpy"`` (``Problem.solve`` every step), in the same run. The targets are judged
+on both.
 
 The script prints tables and a PASS/FAIL next to each target; it asserts nothing, because
 wall times depend on the machine. Sections:
@@ -47,9 +53,10 @@ STEP_TARGET_MS = {"plain": 2.5, "contractive": 3.5, "tube": 5.0, "iterated": 10.
 FIRST_SOLVE_TARGET_S = 0.5  # section 2
 RUN_TARGET_S = 5.0  # section 3
 GROWTH_TARGET = 4.0  # section 4: time(N = 50) / time(N = 10)
-# Section 4: cvxpy's first compilation of the tube problem (tube, iterated) at N = 50 peaks at about 16.5 GB of
+# Section 4: cvxpy's first compilation of the tube problem (tube, iterated) at N = 50 peaks at about 1.4 GB of
 # resident memory (measured, cvxpy 1.9.3); the case is skipped when less than this is available.
-BIG_COMPILE_GB = 18.0
+BIG_COMPILE_GB = 4.0
+BACKENDS = ("direct", "cvxpy")  # sections 1 and 4
 
 
 # ---------------------------------------------------------------------------------------------
@@ -112,11 +119,11 @@ def setup():
     return sc, DiscreteModel(Quadcopter())
 
 
-def make_controller(name: str, model, sc, horizon: int = 3):
+def make_controller(name: str, model, sc, horizon: int = 3, backend: str = "auto"):
     from contractive_mpc import ALGORITHMS
 
     kwargs = {"wind_bound": sc.wind_bound} if name in ("tube", "iterated") else {}
-    return ALGORITHMS[name](model, sc.Q, sc.R, horizon=horizon, **kwargs)
+    return ALGORITHMS[name](model, sc.Q, sc.R, horizon=horizon, backend=backend, **kwargs)
 
 
 def step0_inputs(sc, N: int):
@@ -150,14 +157,19 @@ def section_step_time(sc, model, names) -> None:
 
     rows = []
     for name in names:
-        ctrl = make_controller(name, model, sc)
-        res = simulate(ctrl, sc)
-        med, p90, bad = step_stats(res)
-        target, note = STEP_TARGET_MS[name], run_note(res, sc.n_steps)
-        rows.append([name, len(res.solve_time) - 1, f"{med:.2f}", f"{p90:.2f}", f"{np.mean(res.iterations[1:]):.2f}",
-                     bad, f"<= {target:g}", verdict(med <= target) + (f" ({note})" if note else "")])
-    table(["algorithm", "steps", "median (ms)", "p90 (ms)", "accepted passes/step", "non-optimal / fallback",
-           "target (ms)", "median"],
+        medians = {}
+        for backend in BACKENDS:
+            ctrl = make_controller(name, model, sc, backend=backend)
+            res = simulate(ctrl, sc)
+            med, p90, bad = step_stats(res)
+            medians[backend] = med
+            target, note = STEP_TARGET_MS[name], run_note(res, sc.n_steps)
+            ratio = f"{medians[backend] / medians['direct']:.2f}"
+            rows.append([name, backend, len(res.solve_time) - 1, f"{med:.2f}", f"{p90:.2f}",
+                         f"{np.mean(res.iterations[1:]):.2f}", bad, ratio, f"<= {target:g}",
+                         verdict(med <= target) + (f" ({note})" if note else "")])
+    table(["algorithm", "backend", "steps", "median (ms)", "p90 (ms)", "accepted passes/step",
+           "non-optimal / fallback", "median / direct", "target (ms)", "median"],
           rows, f"1. Time per control step, N = 3, full Sec. 5.1 run ({sc.n_steps} steps, step 0 excluded)")
 
 
@@ -281,44 +293,58 @@ def section_horizon(sc, model, names, horizons) -> None:
     # resets the warm start, the compiled problem is kept), so that a burst of other load on the machine
     # spoils one round of a case rather than all of its repeats.
     ctrls, medians, first, passes, rss = {}, {}, {}, {}, {}
+    cases = [(name, backend) for name in names for backend in BACKENDS]
     for rep in range(HORIZON_REPEATS):
-        for name in names:
+        for case in cases:
             for N in horizons:
                 if rep == 0:
-                    if name in ("tube", "iterated") and N >= 50 and available_gb() < BIG_COMPILE_GB:
-                        print(f"  {name} N = {N}: skipped, {available_gb():.1f} GB available < {BIG_COMPILE_GB:g} GB"
-                              " (its compilation peaks at about 16.5 GB)")
+                    if case[0] in ("tube", "iterated") and N >= 50 and available_gb() < BIG_COMPILE_GB:
+                        print(f"  {case} N = {N}: skipped, {available_gb():.1f} GB available < {BIG_COMPILE_GB:g} GB"
+                              " (its compilation peaks at about 1.4 GB)")
                         continue
-                    ctrls[name, N] = make_controller(name, model, sc, horizon=N)
-                if (name, N) not in ctrls:
+                    ctrls[case, N] = make_controller(*case[:1], model, sc, horizon=N, backend=case[1])
+                if (case, N) not in ctrls:
                     continue
-                res = simulate(ctrls[name, N], sc, n_steps=HORIZON_STEPS)
+                res = simulate(ctrls[case, N], sc, n_steps=HORIZON_STEPS)
                 note = run_note(res, HORIZON_STEPS)
                 if note:
-                    print(f"  {name} N = {N}: {note}")
+                    print(f"  {case} N = {N}: {note}")
                 if rep == 0:
-                    first[name, N], rss[name, N] = float(res.solve_time[0]), peak_rss_mb()
-                    passes[name, N] = float(np.mean(res.iterations[1:]))
-                medians.setdefault((name, N), []).append(float(np.median(res.solve_time[1:])) * 1e3)
+                    first[case, N], rss[case, N] = float(res.solve_time[0]), peak_rss_mb()
+                    passes[case, N] = float(np.mean(res.iterations[1:]))
+                medians.setdefault((case, N), []).append(float(np.median(res.solve_time[1:])) * 1e3)
     med = {key: min(v) for key, v in medians.items()}
     rows = []
-    for name in names:
-        if (name, 10) in med and (name, 50) in med:
-            ratio = med[name, 50] / med[name, 10]
+    for case in cases:
+        if (case, 10) in med and (case, 50) in med:
+            ratio = med[case, 50] / med[case, 10]
             tail = [f"{ratio:.2f}", verdict(ratio <= GROWTH_TARGET)]
         else:
             tail = ["n/a", "n/a (no N = 10 or N = 50 result)"]
-        rows.append([name, *(f"{med[name, N]:.2f}" if (name, N) in med else "skipped" for N in horizons), *tail])
-    table(["algorithm", *(f"N={N} (ms)" for N in horizons), "N=50 / N=10", f"ratio <= {GROWTH_TARGET:g}"], rows,
-          f"4. Median time per step against the horizon, best of {HORIZON_REPEATS} runs of {HORIZON_STEPS} steps"
-          " of Sec. 5.1 (step 0 excluded)")
+        rows.append([*case, *(f"{med[case, N]:.2f}" if (case, N) in med else "skipped" for N in horizons), *tail])
+    table(["algorithm", "backend", *(f"N={N} (ms)" for N in horizons), "N=50 / N=10", f"ratio <= {GROWTH_TARGET:g}"],
+          rows, f"4. Median time per step against the horizon, best of {HORIZON_REPEATS} runs of {HORIZON_STEPS}"
+          " steps of Sec. 5.1 (step 0 excluded)")
+    # A straight line t(N) = f + a N through N = 10 and N = 50: t(50) / t(10) <= 4 holds exactly when
+    # f >= 10 a / 3, i.e. when the fixed part is at least 25 % of t(10). Less overhead, a larger ratio.
+    rows = []
+    for case in cases:
+        if (case, 10) in med and (case, 50) in med:
+            slope = (med[case, 50] - med[case, 10]) / 40
+            fixed = med[case, 10] - 10 * slope
+            rows.append([*case, f"{1e3 * slope:.0f}", f"{fixed:.2f}", f"{fixed / med[case, 10]:.0%}"])
+    table(["algorithm", "backend", "per stage (us)", "fixed (ms)", "fixed share at N=10"], rows,
+          "4a. The same medians as a line t(N) = fixed + N * per stage through N = 10 and N = 50 (a ratio <= 4 needs"
+          " a fixed share >= 25 % at N = 10)")
 
     def cells(values, name, fmt):
         return [fmt.format(values[name, N]) if (name, N) in values else "skipped" for N in horizons]
 
-    rows = [[f"{name}: step 0 (s)", *cells(first, name, "{:.3f}")] for name in names]
-    rows += [[f"{name}: accepted passes/step", *cells(passes, name, "{:.2f}")] for name in names if name == "iterated"]
-    rows += [[f"{name}: peak RSS after first run (MB)", *cells(rss, name, "{:.0f}")] for name in names]
+    rows = [[f"{case[0]} ({case[1]}): step 0 (s)", *cells(first, case, "{:.3f}")] for case in cases]
+    rows += [[f"{case[0]} ({case[1]}): accepted passes/step", *cells(passes, case, "{:.2f}")]
+             for case in cases if case[0] == "iterated"]
+    rows += [[f"{case[0]} ({case[1]}): peak RSS after first run (MB)", *cells(rss, case, "{:.0f}")]
+             for case in cases]
     table(["algorithm", *(f"N={N}" for N in horizons)], rows,
           "4b. First run against the horizon, for information: step 0 (first solve, includes compilation),"
           " passes, memory")

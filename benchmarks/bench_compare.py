@@ -19,8 +19,9 @@ nothing. Sections:
    the iterated robust NMPC next to the paper's "three or four times";
 3. per-step time against the horizon (3 to 50) for every algorithm, and the ratio to IPOPT
    at the same N;
-4. cvxpy overhead: wall time of ``Problem.solve`` against the solver's own time
-   (``problem.solver_stats.solve_time``), and for IPOPT the step against IPOPT's own wall time.
+4. modelling-layer overhead: wall time of one convex solve (``ClarabelProgram.solve`` on the
+   default direct backend, ``Problem.solve`` otherwise) against the time spent inside the
+   solver and the solver's own report, and for IPOPT the step against CasADi's evaluations.
 
 Per-step times are ``SolveResult.solve_time`` (linearization, solves, bookkeeping), step 0
 (compilation) excluded.
@@ -132,9 +133,13 @@ def instrument(ctrl) -> list:
         t0 = time.perf_counter()
         status = original()
         wall = time.perf_counter() - t0
-        stats = ctrl.problem.solver_stats
-        own = stats.solve_time if stats is not None and stats.solve_time is not None else float("nan")
-        call = _SOLVER_CALLS[-1] if len(_SOLVER_CALLS) > n else float("nan")
+        program = getattr(ctrl, "_program", None)
+        if getattr(ctrl, "backend", "cvxpy") == "direct" and program is not None:  # ClarabelProgram
+            own, call = program.solve_time, program.call_time
+        else:
+            stats = ctrl.problem.solver_stats
+            own = stats.solve_time if stats is not None and stats.solve_time is not None else float("nan")
+            call = _SOLVER_CALLS[-1] if len(_SOLVER_CALLS) > n else float("nan")
         records.append((wall, float(own), call))
         return status
 
@@ -325,10 +330,12 @@ def section_overhead(model, n_steps) -> None:
             own, call = rec[:, 1] * 1e3, rec[:, 2] * 1e3
             overhead = wall - call
             share = 100 * np.median(overhead / wall)
-            rows.append([label, N, "Problem.solve", fmt(np.median(wall)), fmt(np.nanmedian(own)), fmt(np.median(call)),
+            direct = getattr(controller(label, N, model)[0], "backend", "") == "direct"
+            timed = "ClarabelProgram.solve" if direct else "Problem.solve"
+            rows.append([label, N, timed, fmt(np.median(wall)), fmt(np.nanmedian(own)), fmt(np.median(call)),
                          f"{fmt(np.median(overhead))} ms ({share:.0f} %)", fmt(r["median_ms"])])
-    table(["algorithm", "N", "timed", "wall (ms)", "solver_stats.solve_time (ms)", "solver call (ms)",
-           "cvxpy overhead = wall - solver call", "step median (ms)"], rows,
+    table(["algorithm", "N", "timed", "wall (ms)", "solver's own time (ms)", "solver call (ms)",
+           "modelling overhead = wall - solver call", "step median (ms)"], rows,
           f"4. Modelling-layer overhead per solve: medians over the solves of {n_steps}-step runs (seed 0; Cannon "
           "at N <= 5, see section 3)")
 

@@ -36,6 +36,7 @@ private); :attr:`status` and :attr:`value` hold them.
 
 from __future__ import annotations
 
+import time
 import types
 
 import clarabel
@@ -84,6 +85,9 @@ class ClarabelProgram:
         Clarabel's iterations at the last solve.
     solve_time : float
         Clarabel's own time of the last solve, in seconds.
+    call_time : float
+        Wall time of the last solve spent inside Clarabel (data update and solve), in
+        seconds; the rest of :meth:`solve` is this class's own overhead.
     """
 
     def __init__(self, problem: cp.Problem, solver_options: dict | None = None):
@@ -140,6 +144,7 @@ class ClarabelProgram:
         self.value = float("nan")
         self.iterations = 0
         self.solve_time = 0.0
+        self.call_time = 0.0
 
     # ------------------------------------------------------------------ data
     def _read_parameters(self) -> None:
@@ -209,12 +214,14 @@ class ClarabelProgram:
         """
         self._read_parameters()
         P_values, q, A_values, b, offset = self._data()
+        start = time.perf_counter()
         if self._solver is None:
             P, A = self._matrices(P_values, A_values)
             self._solver = clarabel.DefaultSolver(P, q, A, b, self._cones, self._settings)
         else:
             self._solver.update(P=P_values, q=q, A=A_values, b=b)
         sol = self._solver.solve()
+        self.call_time = time.perf_counter() - start
         self.status = CLARABEL.STATUS_MAP.get(str(sol.status), cp.SOLVER_ERROR)
         self.iterations, self.solve_time = int(sol.iterations), float(sol.solve_time)
         if self.status in cp.settings.SOLUTION_PRESENT:

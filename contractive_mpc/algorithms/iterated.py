@@ -55,6 +55,12 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
     SolveResult
         With ``iterations``, ``iteration_costs`` (``J^{*,q}``) and ``iteration_steps``
         (``||u^{*,q} - u^{*,q-1}||_inf``). The controller's warm start is updated.
+
+    Notes
+    -----
+    ``SolveResult.active`` is that of the accepted iterate. The cvxpy objects (variable
+    values, ``controller.dual``) hold the last pass attempted, which is the accepted one
+    unless a later pass was infeasible or failed.
     """
     start = time.perf_counter()
     max_iterations = positive_int("max_iterations", max_iterations)
