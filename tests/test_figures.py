@@ -224,8 +224,8 @@ def test_fig2c_and_fig4b_J_never_exceeds_J0(full, name):
 
 
 def test_fig2d_rms_errors_of_the_horizons_differ_little(full):
-    # Measured (seed 0, 400 steps): RMS 0.358 m (N = 3), 0.190 (5), 0.305 (10), 0.488 (20); the largest
-    # difference to N = 3 is 0.167 m (N = 5). Not monotone in N: N = 20 is the worst.
+    # Measured (seed 0, 400 steps): RMS 0.358 m (N = 3), 0.190 (5), 0.303 (10), 0.536 (20); the largest
+    # difference to N = 3 is 0.179 m (N = 20). Not monotone in N: N = 20 is the worst.
     d = full["fig2_climb"]
     assert tuple(d["horizons"]) == figures.FIG2_HORIZONS
     print(dict(zip(d["horizons"].tolist(), d["rms_position_errors"].round(3).tolist(), strict=True)))
