@@ -32,6 +32,14 @@ from .validation import as_array, weight_matrix
 
 TERMINAL_WEIGHT_METHODS = ("lyapunov", "dare")
 
+#: ``epsilon`` of the Riccati equation with ``Q + epsilon I`` (``method="dare"``). Chosen by a
+#: sweep of 10 wind seeds (1 N) on both maneuvers with plain and iterated NMPC at N = 3:
+#: epsilon = 1 lost 4-6 of 10 flights in each of the four cases (lateral divergence), 3, 10
+#: and 30 lost none, and the RMS position error of the climb fell from 0.46 m (1) to 0.29
+#: (3), 0.23 (10), 0.19 m (30). 10 is the size of the weights (23) gives the states it does
+#: weigh; the terminal cost then weighs every state at least that much.
+DARE_REGULARIZATION = 10.0
+
 
 def trajectory_cost(x, u, x_ref, u_ref, Q, R, P) -> float:
     """Evaluate the cost (12) along a trajectory.
@@ -80,7 +88,7 @@ def quadratic_cost(ex: np.ndarray, eu: np.ndarray, Q: np.ndarray, R: np.ndarray,
     return float(stage + ex[-1] @ P @ ex[-1])
 
 
-def terminal_weight(A, B, Q, R, method: str = "dare", *, regularization: float = 1.0) -> np.ndarray:
+def terminal_weight(A, B, Q, R, method: str = "dare", *, regularization: float = DARE_REGULARIZATION) -> np.ndarray:
     """Terminal weight ``P`` of the cost (12).
 
     Parameters
@@ -102,9 +110,10 @@ def terminal_weight(A, B, Q, R, method: str = "dare", *, regularization: float =
         ``v``, ``phi``, ``psi`` and ``q``; yaw is then an undamped integrator the cost
         does not see, so ``(A, Q^(1/2))`` is not detectable and the Riccati equation has
         no stabilizing solution. A tiny value (1e-6) makes it solvable but leaves yaw
-        drifting, and measured on the Sec. 5.1 maneuver with 1 N gusts the N = 3
-        controllers then diverge; the default 1.0 flies it (RMS position error 0.36 m
-        for plain NMPC). Measured in ``tests/test_algorithms.py``.
+        drifting, and on the Sec. 5.1 maneuver with 1 N gusts the N = 3 controllers then
+        diverge. The default :data:`DARE_REGULARIZATION` (10) was chosen by a closed-loop
+        sweep over wind seeds (its comment gives the numbers); 1.0, the default before,
+        flies seed 0 but loses half of the seeds laterally.
 
     Returns
     -------

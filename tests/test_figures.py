@@ -212,20 +212,20 @@ def test_fig2_reaches_3m_and_is_on_the_ground_at_touchdown(full):
     k = int(round(float(d["touchdown_time"]) / float(d["Ts"])))  # t = 35 s
     h = d["x"][:, 2]
     print(f"max altitude {h.max():.3f} m, altitude at touchdown {h[k]:.4f} m")
-    assert h.max() == pytest.approx(3.0, abs=0.3)  # measured 3.117 m
-    assert abs(h[k]) <= 0.05  # measured 0.048 m
+    assert h.max() == pytest.approx(3.0, abs=0.3)  # measured 3.111 m
+    assert abs(h[k]) <= 0.05  # measured 0.046 m
 
 
 @pytest.mark.parametrize("name", ["fig2_climb", "fig4_spiral"])
 def test_fig2c_and_fig4b_J_never_exceeds_J0(full, name):
     d = full[name]
-    print(f"{name}: max J / J0 = {np.max(d['J'] / d['J0']):.4f}")  # measured 0.9988 (2c), 0.9937 (4b)
+    print(f"{name}: max J / J0 = {np.max(d['J'] / d['J0']):.4f}")  # measured 0.9936 (2c), 0.9932 (4b)
     assert np.all(d["J"] <= d["J0"] * (1 + 1e-6)), np.max(d["J"] - d["J0"])
 
 
 def test_fig2d_rms_errors_of_the_horizons_differ_little(full):
-    # Measured (seed 0, 400 steps): RMS 0.358 m (N = 3), 0.190 (5), 0.303 (10), 0.536 (20); the largest
-    # difference to N = 3 is 0.179 m (N = 20). Not monotone in N: N = 20 is the worst.
+    # Measured (seed 0, 400 steps): RMS 0.242 m (N = 3), 0.117 (5), 0.101 (10), 0.328 (20); the largest
+    # difference to N = 3 is 0.141 m (N = 10). Not monotone in N: N = 20 is the worst.
     d = full["fig2_climb"]
     assert tuple(d["horizons"]) == figures.FIG2_HORIZONS
     print(dict(zip(d["horizons"].tolist(), d["rms_position_errors"].round(3).tolist(), strict=True)))
@@ -234,9 +234,10 @@ def test_fig2d_rms_errors_of_the_horizons_differ_little(full):
 
 
 def test_fig4_heading_error_to_the_spiral_centre_after_the_transient(full):
-    # From 2 s after the spiral starts (t = 17 s) to touchdown (t = 55 s). Measured: max 46.3 deg (t = 52.3 s,
-    # where the east position error is 1.1 m: eq. (24) weighs east by 1), RMS 11.8 deg; the yaw itself tracks
-    # psi_ref within 2.7 deg, so the heading error is the position error seen from the vehicle.
+    # From 2 s after the spiral starts (t = 17 s) to touchdown (t = 55 s). Measured: max 9.4 deg (t = 34 s,
+    # where the east position error is 0.25 m: eq. (24) weighs east by 1), RMS 4.2 deg; the yaw itself tracks
+    # psi_ref within 1.8 deg, so the heading error is the position error seen from the vehicle. (With the
+    # former terminal weight Q + 1.0 I: 46.3, 11.8 and 2.7 deg.)
     d = full["fig4_spiral"]
     t = d["times"]
     window = (t >= d["heading_window"][0] - 1e-9) & (t <= d["heading_window"][1] + 1e-9)
@@ -251,8 +252,8 @@ def test_fig4_heading_error_to_the_spiral_centre_after_the_transient(full):
 
 
 def test_fig4b_J_is_small_in_the_last_second(full):
-    # Measured: max J over the last 1 s (t >= 64 s) is 0.046 of the run's max J. The run's max J itself
-    # (492, t = 60 s) comes after touchdown, see the xfail below: the last second happens to be calm.
+    # Measured: max J over the last 1 s (t >= 64 s) is 0.052 of the run's max J (416, at t = 4 s in the climb).
+    # After touchdown J stays near its in-flight size, see the xfail below: the last second happens to be calm.
     d = full["fig4_spiral"]
     J = d["J"]
     print(f"max J over the last second / max J = {J[-10:].max() / J.max():.3f}")
@@ -262,7 +263,7 @@ def test_fig4b_J_is_small_in_the_last_second(full):
 @pytest.mark.xfail(strict=True, reason=(
     "Sec. 5.2 says J tends to zero once the quadcopter is on the ground. Here the 1 N gusts go on after "
     "touchdown and the model has no ground contact, so the vehicle is blown about at h = 0: measured median "
-    "J 108 after touchdown against 35 during the spiral."))
+    "J 60 after touchdown against 35 during the spiral."))
 def test_fig4b_J_tends_to_zero_after_touchdown_as_in_the_paper(full):
     d = full["fig4_spiral"]
     t = d["times"]

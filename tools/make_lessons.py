@@ -485,7 +485,7 @@ def lesson_02() -> list[Cell]:
         hover of the predicted heading and cached (`PlainNMPC(terminal="dare")`, the default).
         """),
         code("""
-            P = cm.terminal_weight(A, B, Q, R)               # method="dare", regularization=1.0
+            P = cm.terminal_weight(A, B, Q, R)               # method="dare", regularization=10 (cost.DARE_REGULARIZATION)
             K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
             A_cl = A + B @ K
             lhs = P - A_cl.T @ P @ A_cl
@@ -525,7 +525,7 @@ def lesson_02() -> list[Cell]:
         code("""
             print(f"{'epsilon':>8}  {'slowest |lambda(A+BK)|':>22}  {'time constant':>13}")
             P_by_eps = {}
-            for eps in (0.0, 1e-6, 1e-2, 1.0):
+            for eps in (0.0, 1e-6, 1e-2, 1.0, 10.0):
                 try:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)   # scipy warns about the eigenvalue pair at 1
@@ -542,14 +542,15 @@ def lesson_02() -> list[Cell]:
         """),
         md(r"""
         Does it matter in closed loop? Fly the first part of the Sec. 5.1 maneuver (lesson 3) with plain
-        NMPC at $N = 3$ and the two terminal weights, $\varepsilon = 10^{-6}$ and the default $\varepsilon = 1$.
+        NMPC at $N = 3$ and three terminal weights: $\varepsilon = 10^{-6}$, $\varepsilon = 1$ and the default
+        $\varepsilon = 10$ (`cost.DARE_REGULARIZATION`).
         A matrix passed as `terminal=` is used at every instant; that is fine here because the yaw
         reference of Sec. 5.1 is 0, the heading at which $P$ was computed.
         """),
         code("""
             n_steps = settings.steps(400, 150)
             runs = {}
-            for eps in (1e-6, 1.0):
+            for eps in (1e-6, 1.0, 10.0):
                 ctrl = cm.PlainNMPC(model, Q, R, horizon=3, terminal=P_by_eps[eps])
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)   # a run that blows up stops early, with .error set
@@ -561,21 +562,22 @@ def lesson_02() -> list[Cell]:
             with plotting.style():
                 fig, axes = plt.subplots(1, 3, figsize=(11, 3.6), sharex=True)
                 for eps, style in ((1e-6, {"color": plotting.ALGORITHM_COLORS["plain"], "linestyle": "--"}),
-                                   (1.0, {"color": plotting.ALGORITHM_COLORS["iterated"]})):
+                                   (1.0, {"color": plotting.ALGORITHM_COLORS["tube"], "linestyle": ":"}),
+                                   (10.0, {"color": plotting.ALGORITHM_COLORS["iterated"]})):
                     r = runs[eps]
                     for ax, j, name in zip(axes, (1, 2, 8), ("east $e$ [m]", "height $h$ [m]", r"yaw $\\psi$ [rad]"), strict=True):
                         ax.plot(r.t, r.x[:-1, j], label=rf"$\\varepsilon$ = {eps:g}", **style)
                         ax.set_ylabel(name)
                 for ax, j in zip(axes, (1, 2, 8), strict=True):
-                    ax.plot(runs[1.0].t, runs[1.0].x_ref[:, j], **plotting.REFERENCE_STYLE)
+                    ax.plot(runs[10.0].t, runs[10.0].x_ref[:, j], **plotting.REFERENCE_STYLE)
                     ax.set_xlabel("time $t$ [s]")
                     ax.set_ylim(-3, 5)
                 axes[0].legend(loc="upper left")
-                fig.suptitle("Sec. 5.1 with plain NMPC, N = 3, two terminal weights")
+                fig.suptitle("Sec. 5.1 with plain NMPC, N = 3, three terminal weights")
                 plt.show()
         """),
         code("""
-            good, weak = runs[1.0], runs[1e-6]
+            good, weak = runs[10.0], runs[1e-6]
             assert good.completed and good.fallback_count == 0
             assert good.summary()["max_position_error"] < 1.5
             assert weak.summary()["max_position_error"] > 3 * good.summary()["max_position_error"]
@@ -590,7 +592,12 @@ def lesson_02() -> list[Cell]:
            yaw, yet in the closed loop the *east* position departs first, when the forward motion starts at
            $t = 10$ s. Plot the roll, the yaw and the rotor speeds of that run and propose an explanation.
            (The N = 3 controller is not the LQR: it is re-linearized along the flight, and $P$ was computed at hover.)
-        3. The paper reports that $P$ was computed from (13) at every sampling instant. Propose what its
+        3. On this wind seed $\varepsilon = 1$ flies as well as $\varepsilon = 10$, yet over ten seeds it loses four
+           to six flights in ten (lateral divergence; `cost.DARE_REGULARIZATION` gives the numbers) while
+           $\varepsilon \ge 3$ loses none. Repeat the closed loop above for `climb_forward_land(seed)` with a few
+           seeds and both values. What does a larger $\varepsilon$ change in $P$, and why does that damp the
+           lateral mode that the weights (23) leave unweighted ($v$, $\phi$)?
+        4. The paper reports that $P$ was computed from (13) at every sampling instant. Propose what its
            authors may have done in practice (for example around a non-hover trajectory, or with a
            different $A$), and test one proposal with `terminal_weight`.
         """),
