@@ -150,3 +150,14 @@ def test_a_diverging_prediction_raises_a_clear_error_before_the_solver(model, cl
     x[9:12] = 1e10  # body rates p, q, r: finite, but the RK4 prediction overflows to NaN
     with pytest.raises(NonFinitePredictionError, match="not finite"):
         ctrl.solve(x, x_ref, u_ref, d)
+
+
+def test_the_cone_forms_of_15_and_21_are_the_paper_costs(model, climb):
+    """``|cost_residual|^2`` is J of (12) and ``|worst_case_residual|^2`` is J^Delta (tube.py), at the solution."""
+    ctrl = make("tube", model, climb)
+    x, x_ref, u_ref, d = off_hover_step(climb)
+    res = ctrl.solve(x, x_ref, u_ref, d)
+    assert float(cp.norm(ctrl.cost_residual).value) ** 2 == pytest.approx(float(ctrl.J.value), rel=1e-10)
+    assert res.J == pytest.approx(cm.trajectory_cost(res.x, res.u, x_ref, u_ref, ctrl.Q, ctrl.R, ctrl.P), rel=1e-6)
+    assert float(cp.norm(ctrl.worst_case_residual).value) ** 2 == pytest.approx(float(ctrl.J_delta.value), rel=1e-10)
+    assert float(ctrl.J_delta.value) == pytest.approx(res.J_delta, rel=1e-6)
