@@ -104,7 +104,10 @@ class PlainNMPC:
     Attributes
     ----------
     problem : cvxpy.Problem
-        The problem, built once; every step updates its Parameters.
+        The problem, built once; every step updates its Parameters. After a solve its
+        variables and dual values hold the solution on either backend; ``problem.status``
+        and ``problem.value`` are cvxpy's own and are set by ``backend="cvxpy"`` only (the
+        :class:`SolveResult` carries both).
     constraints : dict of str to list of cvxpy.Constraint
         The constraints grouped by the paper's equation numbers.
     """
