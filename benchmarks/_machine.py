@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import platform
 from importlib import metadata
 
@@ -24,3 +25,21 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def machine_lines() -> list[str]:
+    """The Markdown bullet lines every benchmark prints first: platform, CPU, Python, packages."""
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return [
+        f"- platform: {platform.platform()}",
+        f"- CPU: {cpu_model()}; os.cpu_count() = {os.cpu_count()}, usable = {usable}",
+        f"- python {platform.python_version()} ({platform.python_implementation()})",
+        "- " + ", ".join(f"{p} {version(p)}" for p in ("numpy", "scipy", "cvxpy", "clarabel", "casadi")),
+    ]
+
+
+def load_line() -> str:
+    """The load average at the time of the call, as a bullet line ('' where the OS has none)."""
+    if not hasattr(os, "getloadavg"):
+        return ""
+    return "- load average at start (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg())

@@ -36,14 +36,13 @@ import cProfile
 import io
 import json
 import os
-import platform
 import pstats
 import subprocess
 import sys
 import time
 
 import numpy as np
-from _machine import cpu_model, version  # benchmarks/ is sys.path[0] when run as a script
+from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
 
 RUN_STEPS = 350  # section 3
 HORIZONS = (3, 5, 10, 20, 50)  # section 4
@@ -95,18 +94,14 @@ def package_revision() -> str:
 
 
 def machine_info() -> None:
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print("## Machine\n")
-    print(f"- platform: {platform.platform()}")
-    print(f"- CPU: {cpu_model()}; os.cpu_count() = {os.cpu_count()}, usable = {usable}")
-    print(f"- python {platform.python_version()} ({platform.python_implementation()})")
-    print("- " + ", ".join(f"{p} {version(p)}" for p in ("numpy", "scipy", "cvxpy", "clarabel", "casadi")))
+    print("\n".join(machine_lines()))
     threads = {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
                if k in os.environ}
     print(f"- thread variables: {threads or 'unset'}")
     print(f"- package: {package_revision()}")
-    if hasattr(os, "getloadavg"):
-        print("- load average at start (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+    if load_line():
+        print(load_line())
     sys.stdout.flush()
 
 

@@ -31,13 +31,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 import warnings
 
 import numpy as np
-from _machine import cpu_model, version  # benchmarks/ is sys.path[0] when run as a script
+from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
 
 HORIZONS = (3, 5, 10, 20, 50)  # section 3
 # Cannon et al.: cvxpy's compilation of the parametrized problem needs about 5 GB of memory and
@@ -71,14 +70,10 @@ VARIANTS = {
 
 
 def machine_info() -> None:
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print("## Machine\n")
-    print(f"- platform: {platform.platform()}")
-    print(f"- CPU: {cpu_model()}; os.cpu_count() = {os.cpu_count()}, usable = {usable}")
-    print(f"- python {platform.python_version()} ({platform.python_implementation()})")
-    print("- " + ", ".join(f"{p} {version(p)}" for p in ("numpy", "scipy", "cvxpy", "clarabel", "casadi")))
-    if hasattr(os, "getloadavg"):
-        print("- load average at start (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+    print("\n".join(machine_lines()))
+    if load_line():
+        print(load_line())
     sys.stdout.flush()
 
 

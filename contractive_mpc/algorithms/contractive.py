@@ -10,7 +10,7 @@ The cost (12) is the squared norm of one stacked residual,
 ``J = |r|^2`` with ``r = (L_Q (x_i - x_ref,i))_i, (L_R (u_i - u_ref,i))_i, L_P (x_N - x_ref,N)``,
 so (15) is the second-order cone ``|r| <= sqrt(J0)``: the same set, one cone. Written
 literally as ``J <= J0``, cvxpy makes one cone per term of (12) plus their epigraph, and
-Clarabel needs 11 instead of 8 iterations at N = 50 (12 ms more per step, measured).
+Clarabel needs 11 instead of 8 iterations at N = 50 (16.0 against 10.9 ms per solve, measured).
 The Parameter is ``sqrt_J0``; :meth:`ContractiveNMPC.dual` reports the multiplier of
 (15) as the paper writes it, ``lambda = mu / (2 sqrt(J0))`` for the multiplier ``mu`` of
 the cone form (the two Lagrangians have the same stationary point).

@@ -39,8 +39,9 @@ DPP) and (21) ``J^Delta(k) <= J0^Delta(k)`` is a second-order cone constraint.
 As for (15) (:mod:`~contractive_mpc.algorithms.contractive`), ``J^Delta = |v|^2`` for the
 stacked vector ``v = (|L_Q x^_i - ..| + |L_Q w_i|)_i, |L_R (u - u_ref)|, |L_P ..| + |L_P w_N|``,
 so (21) is written ``|v| <= sqrt(J0^Delta)``: N + 1 small cones for the stage norms and
-one for ``|v|``, instead of a cone and an epigraph per squared term (at N = 50 the
-literal form took 4.9x the time of N = 10; measured).
+one for ``|v|``, instead of a cone and an epigraph per squared term (through
+``Problem.solve`` the step time grew 4.7-4.9x from N = 10 to N = 50 with the literal form,
+4.0x with this one; measured).
 """
 
 from __future__ import annotations
