@@ -2,7 +2,7 @@
 
 ``J(k) = sum_{i=0}^{N-1} [ x~_i^T Q x~_i + u~_i^T R u~_i ] + x~_N^T P x~_N`` (12), with
 ``x~ = x - x_ref`` and ``u~ = u - u_ref`` the deviations from the maneuver's reference
-(DESIGN.md decision 1: the reference, not the linearization trajectory).
+(docs/design.md, decision 1: the reference, not the linearization trajectory).
 
 Why (13) fails for the quadcopter
 ---------------------------------

@@ -1,6 +1,6 @@
 """The one discrete map ``x+ = F(x, u, d)`` used for simulation and linearization.
 
-DESIGN.md decision 6: a fixed-step classical Runge-Kutta (RK4) integration of the
+docs/design.md, decision 6: a fixed-step classical Runge-Kutta (RK4) integration of the
 model's ``f`` over one sampling period ``Ts``, split into ``substeps`` equal steps, with
 ``u`` and ``d`` held constant over the period (zero-order hold). The plant in the
 simulator *is* this map, and the matrices of eq. (11) are its exact derivatives,

@@ -5,7 +5,7 @@ Every algorithm obtains its model here; none differentiates the plant itself.
 * :func:`linearize` returns the matrices of the LTV model (9) along a trajectory, the
   exact derivatives (11) of the discrete map of :mod:`contractive_mpc.discretization`,
   and the affine residual ``F(x_i, u_i, d_i) - x_{i+1}``, which is zero when the
-  trajectory is a solution of ``F`` (the case of every controller here, DESIGN.md
+  trajectory is a solution of ``F`` (the case of every controller here, docs/design.md,
   decision 1) and non-zero for an arbitrary reference.
 * :func:`linearize_rollout` does the same along the nonlinear prediction from ``x_k``
   under an input sequence, in one call: the per-step hot path of the controllers.

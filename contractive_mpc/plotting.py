@@ -417,7 +417,7 @@ def plot_rotor_speeds(ax, t, u=None, *, hover_speed: float | None = None, **line
     ax : matplotlib.axes.Axes
     t : numpy.ndarray, shape (K,), or SimulationResult
         Times (s). Given a result, ``u`` defaults to its ``u`` and ``hover_speed`` to its
-        reference input ``u_ref[0, 0]`` (the hover speed, DESIGN.md decision 1).
+        reference input ``u_ref[0, 0]`` (the hover speed, docs/design.md, decision 1).
     u : array_like, shape (K, 4), optional
         Rotor speeds ``Omega_0 .. Omega_3`` (rad/s).
     hover_speed : float, optional

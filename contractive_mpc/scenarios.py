@@ -1,6 +1,6 @@
 """The two maneuvers of Section 5: the references, cost weights and wind that go with them.
 
-Every number the paper leaves open lives in this module and nowhere else (DESIGN.md
+Every number the paper leaves open lives in this module and nowhere else (docs/design.md,
 decision 5). Each :class:`Scenario` carries them in :attr:`Scenario.values`, as
 ``name -> (value, unit)``, and :meth:`Scenario.caption` prints them, so a figure or a lesson
 says which values it used.
@@ -30,14 +30,14 @@ reduce to
 
 so the reference body velocities are the inertial path velocity rotated by ``-psi`` and
 ``w_ref = -hdot_ref`` (the body z-axis points down, footnote 5). The reference input is the
-hover input (DESIGN.md decision 1). Position profiles are piecewise linear in time, as the
+hover input (docs/design.md, decision 1). Position profiles are piecewise linear in time, as the
 paper states them (constant climb, forward and landing rates); their rates are
 right-continuous, i.e. at a break point the rate of the segment that starts there, which is
 the value held over the sampling interval ``[t_k, t_k + Ts)``.
 
 The wind
 --------
-``d`` is a force at the CG in newtons in the inertial frame (north, east, up), DESIGN.md
+``d`` is a force at the CG in newtons in the inertial frame (north, east, up), docs/design.md,
 decision 4. :func:`colored_wind` draws it once per scenario from a seeded generator, so every
 algorithm run on the same :class:`Scenario` sees the same realisation.
 """
@@ -65,7 +65,7 @@ ND = 3  # wind force components (north, east, up)
 N_, E_, H_, U_, V_, W_, PHI, THETA, PSI, P_, Q_, R_ = range(NX)
 
 # ---------------------------------------------------------------------------------------------
-# Values the paper does not give (DESIGN.md decision 5). Paper values are marked "paper".
+# Values the paper does not give (docs/design.md, decision 5). Paper values are marked "paper".
 # ---------------------------------------------------------------------------------------------
 
 WIND_CORRELATION_TIME = 2.0  # s; time constant of the gusts, read off the smoothness of Fig. 1
@@ -248,7 +248,7 @@ class Scenario:
     values : Mapping[str, tuple[float, str]]
         Every maneuver value the paper does not give, as ``name -> (value, unit)``.
     u_ref : numpy.ndarray, shape (4,)
-        Reference input, the hover rotor speeds (rad/s), DESIGN.md decision 1.
+        Reference input, the hover rotor speeds (rad/s), docs/design.md, decision 1.
     """
 
     name: str

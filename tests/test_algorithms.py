@@ -202,7 +202,7 @@ def test_every_algorithm_flies_the_spiral_of_sec52_and_lands(spiral_runs, model,
 @pytest.mark.xfail(strict=True, reason=(
     "After touchdown the vehicle hovers at h = 0 (the model has no ground contact) and 1 N gusts move it by "
     "up to 0.3 m: R penalises the extra thrust that would cancel a gust (the cost is measured from hover, "
-    "DESIGN.md decision 1), so the offset stays. Open: ground contact in the plant or offset-free targets."))
+    "docs/design.md, decision 1), so the offset stays. Open: ground contact in the plant or offset-free targets."))
 def test_the_vehicle_stays_on_the_ground_after_touchdown(runs, spiral_runs, climb, spiral):
     worst = max(np.abs(r.x[touchdown_step(sc):, 2]).max()
                 for sc, group in ((climb, runs), (spiral, spiral_runs)) for r in group.values())

@@ -87,7 +87,7 @@ def test_trajectory_cost_terminal_term_uses_P_not_Q():
     assert trajectory_cost(x, u, xr, u, np.eye(2), np.eye(1), 7.0 * np.eye(2)) == pytest.approx(8.0)
 
 
-# --- hover linearization (DESIGN.md decision 2) -----------------------------------------------
+# --- hover linearization (docs/design.md, decision 2) -----------------------------------------------
 
 
 def test_hover_linearization_has_all_eigenvalues_on_the_unit_circle(hover_AB):

@@ -1,7 +1,7 @@
 """Claims about the plants: the quadcopter of Appendix D, eq. (43)-(45), the pendulum, and the Model interface.
 
 State of the quadcopter (43): ``x = [n e h u v w phi theta psi p q r]``; input (44): the four rotor speeds;
-disturbance: a wind force (north, east, up) in newtons at the CG (DESIGN.md decision 4).
+disturbance: a wind force (north, east, up) in newtons at the CG (docs/design.md, decision 4).
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ def test_reversed_patterns_reverse_the_rotation(quad):
         assert minus[axis] == pytest.approx(-plus[axis], rel=1e-12)
 
 
-# --- rotor accelerations (DESIGN.md decision 3) -----------------------------------------------
+# --- rotor accelerations (docs/design.md, decision 3) -----------------------------------------------
 
 
 def test_model_has_no_rotor_acceleration_input(quad):
@@ -179,7 +179,7 @@ def test_rdot_at_hover_with_yaw_pattern_is_exactly_the_eps_term(quad):
         assert rdot == pytest.approx(p.eps / p.Iz * (u[0] ** 2 - u[1] ** 2 + u[2] ** 2 - u[3] ** 2), rel=1e-13)
 
 
-# --- wind (DESIGN.md decision 4) --------------------------------------------------------------
+# --- wind (docs/design.md, decision 4) --------------------------------------------------------------
 
 
 def _wind_accel(quad, d, psi=0.0):

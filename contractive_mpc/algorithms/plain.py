@@ -5,7 +5,7 @@ At every instant ``k`` the controller
 1. forms the warm start ``u^0`` of (16): the previous optimal sequence shifted by one
    move, its last move the reference input (hover);
 2. linearizes the plant along the nonlinear prediction from ``x_k`` under ``u^0``
-   (DESIGN.md decision 1), which gives the LTV model (9) with ``x~_{k|k} = 0``;
+   (docs/design.md, decision 1), which gives the LTV model (9) with ``x~_{k|k} = 0``;
 3. solves the convex problem (14) in the deviations ``dx, du`` from that trajectory,
    with the cost (12) measured from the maneuver's reference;
 4. applies the first move of ``u^0 + du*``.

@@ -90,7 +90,7 @@ reference answers on instances it could not know in advance. Deleting files in i
 working directory deletes its own copy. An infinite loop or a memory bomb hits the limits
 and fails the calls that had not answered; answers sent before that keep their points.
 
-Import hook (DESIGN.md)
+Import hook (docs/design.md)
 -----------------------
 The package implements every answer, so inside the sandbox a submission may not import
 the package module that solves its exercise (``handouts/<name>.py``: ``EXERCISE.forbidden``):

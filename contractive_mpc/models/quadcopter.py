@@ -5,9 +5,9 @@ State ``x = [n e h u v w phi theta psi p q r]`` (43): north, east and height of 
 angles roll, pitch, yaw (rad) and body angular rates (rad/s). Input
 ``u = [Omega_0 Omega_1 Omega_2 Omega_3]`` (44): absolute rotor speeds (rad/s).
 Disturbance ``d`` (3,): wind force at the CG in newtons, in the inertial frame
-(north, east, up); DESIGN.md decision 4.
+(north, east, up); docs/design.md, decision 4.
 
-Decision on the rotor-acceleration term (DESIGN.md decision 3)
+Decision on the rotor-acceleration term (docs/design.md, decision 3)
 --------------------------------------------------------------
 The yaw-rate row of (45) contains ``J_r / I_z * (dOmega_0 - dOmega_1 + dOmega_2 - dOmega_3)``.
 The controller holds each rotor speed constant over a sampling interval (zero-order
@@ -74,7 +74,7 @@ class Quadcopter(Model):
         Physical parameters; the paper's values by default.
     input_range : tuple of float, optional
         Bounds of every rotor speed as fractions of the hover speed; the set U, which
-        the paper does not give (DESIGN.md decision 5). Default ``(0.0, 1.6)``: from
+        the paper does not give (docs/design.md, decision 5). Default ``(0.0, 1.6)``: from
         rotors stopped to 1.6 times hover, about 2.56 times the hover thrust.
     """
 

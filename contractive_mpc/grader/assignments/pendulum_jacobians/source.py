@@ -82,7 +82,7 @@ check("pendulum_jacobians", part="b")
 # %% [markdown]
 # ## (c) One Runge-Kutta step, by the chain rule
 #
-# The package's discrete map is RK4 (DESIGN decision 6). With $h = T_s$ and $u$ held:
+# The package's discrete map is RK4 (docs/design.md, decision 6). With $h = T_s$ and $u$ held:
 #
 # $$k_1 = f(x), \; k_2 = f(x + \tfrac h2 k_1), \; k_3 = f(x + \tfrac h2 k_2), \; k_4 = f(x + h k_3),
 # \qquad F = x + \tfrac h6 (k_1 + 2k_2 + 2k_3 + k_4).$$
