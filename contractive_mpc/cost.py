@@ -168,7 +168,9 @@ class TerminalWeights:
     Sec. 5.1 computes ``P`` "at each sampling interval". Here it is the solution of
     :func:`terminal_weight` at :meth:`Model.equilibrium_near` of the predicted terminal
     state (hover at the predicted heading for the quadcopter), computed once per
-    equilibrium and cached. A matrix fixes ``P`` instead.
+    equilibrium and cached. The cache is shared by every controller of the same model,
+    weights and method in the process, so a second controller does not pay again. A
+    matrix fixes ``P`` instead.
 
     Parameters
     ----------
@@ -180,12 +182,27 @@ class TerminalWeights:
         Method of :func:`terminal_weight`, or a fixed matrix.
     """
 
+    # (id(model), Q, R, method) -> {equilibrium: (P, L_P)}; the model is kept alive with it.
+    _shared: dict[tuple, tuple[object, dict]] = {}
+
     def __init__(self, model, Q, R, terminal="dare"):
         self.model, self.Q, self.R, self.terminal = model, Q, R, terminal
-        self._cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         if not isinstance(terminal, str):
             P = weight_matrix("terminal", terminal, model.nx, definite=True)
-            self._cache[()] = (P, weight_factor(P))
+            self._cache = {(): (P, weight_factor(P))}
+            return
+        if terminal not in TERMINAL_WEIGHT_METHODS:
+            raise InvalidInputError(
+                f"terminal: expected one of {TERMINAL_WEIGHT_METHODS} or a matrix, got {terminal!r}")
+        key = (id(model), np.asarray(Q).tobytes(), np.asarray(R).tobytes(), terminal)
+        entry = self._shared.get(key)
+        if entry is None or entry[0] is not model:
+            entry = self._shared[key] = (model, {})
+        self._cache = entry[1]
+
+    def __len__(self) -> int:
+        """Number of terminal weights computed so far."""
+        return len(self._cache)
 
     def __call__(self, x_terminal) -> tuple[np.ndarray, np.ndarray]:
         """``(P, L_P)`` for a predicted terminal state, ``L_P^T L_P = P``."""

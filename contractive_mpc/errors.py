@@ -24,3 +24,11 @@ class SolverNotSupportedError(ContractiveMPCError, ValueError):
 
 class NonFinitePredictionError(ContractiveMPCError, FloatingPointError):
     """The nonlinear prediction over the horizon is not finite (the model diverges)."""
+
+
+class ProblemCompiledError(ContractiveMPCError, RuntimeError):
+    """The controller's problem is compiled (it has been solved): its constraints and solver are fixed."""
+
+
+class ConstraintError(InvalidInputError):
+    """A constraint added with ``add_constraint`` is not a valid (DCP, DPP) cvxpy constraint."""

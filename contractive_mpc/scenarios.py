@@ -17,7 +17,12 @@ Maneuvers
     radius 1.5 m around a fixed vertical axis, one full turn in 40 s at 0.075 m/s, landing on
     the take-off point; rest. Throughout, the yaw reference turns the body x-axis to the
     centre of the spiral (the "looking at a tower" maneuver). All of these values are ours:
-    the paper gives only the shape of the maneuver.
+    the paper gives only the shape of the maneuver. Without wind, as in the paper: only
+    Sec. 5.1 and the caption of Fig. 2 mention wind (docs/design.md, decision 8). The robust
+    controllers are still designed for 1 N gusts (:data:`DESIGN_WIND_BOUND`).
+``spiral_descent_gusts``
+    The same spiral flown in the colored gusts of Sec. 5.1: a variant the paper does not fly,
+    kept to show what wind does to Fig. 4.
 
 The reference
 -------------
@@ -55,7 +60,10 @@ from .errors import InvalidInputError
 from .models.quadcopter import Quadcopter
 from .validation import as_array, positive_float, positive_int, weight_matrix
 
-__all__ = ["SCENARIOS", "Scenario", "climb_forward_land", "colored_wind", "spiral_descent"]
+__all__ = [
+    "DESIGN_WIND_BOUND", "SCENARIOS", "Scenario", "climb_forward_land", "colored_wind", "spiral_descent",
+    "spiral_descent_gusts",
+]
 
 NX = 12  # states (43)
 NU = 4  # rotor speeds (44)
@@ -69,6 +77,9 @@ N_, E_, H_, U_, V_, W_, PHI, THETA, PSI, P_, Q_, R_ = range(NX)
 # ---------------------------------------------------------------------------------------------
 
 WIND_CORRELATION_TIME = 2.0  # s; time constant of the gusts, read off the smoothness of Fig. 1
+# N; the gust bound of Sec. 5.1 ("between -1.0 [N] and 1.0 [N]"), paper. The bound the robust
+# controllers are designed for when a scenario flies without wind (the Sec. 5.2 spiral).
+DESIGN_WIND_BOUND = 1.0
 
 # Sec. 5.1
 CFL_CLIMB_RATE = 0.15  # m/s, paper
@@ -242,7 +253,9 @@ class Scenario:
     wind : numpy.ndarray, shape (n_steps, 3)
         Wind force realisation (N; north, east, up); ``wind[k]`` acts over ``[t_k, t_k + Ts)``.
     wind_bound : float
-        Bound ``|d_j| <= wind_bound`` (N) known to the robust controllers.
+        Bound ``|d_j| <= wind_bound`` (N) known to the robust controllers: the bound they are
+        designed for. At least the largest wind of the realisation; without wind
+        (``wind`` all zero) the design bound :data:`DESIGN_WIND_BOUND`.
     seed : int
         Seed the wind was drawn with.
     values : Mapping[str, tuple[float, str]]
@@ -326,7 +339,9 @@ class Scenario:
         return (
             f"Scenario '{self.name}': {self.description} "
             f"Ts = {_fmt(self.Ts)} s, duration {_fmt(self.duration)} s, "
-            f"wind: colored gusts bounded by {_fmt(self.wind_bound)} N per axis (seed {self.seed}). "
+            + (f"wind: colored gusts bounded by {_fmt(float(np.abs(self.wind).max()))} N per axis (seed {self.seed}), "
+               if np.any(self.wind) else "no wind, ")
+            + f"robust controllers designed for |d| <= {_fmt(self.wind_bound)} N. "
             f"Values not given in the paper: {chosen}."
         )
 
@@ -381,10 +396,31 @@ def _level_reference(n, e, h, vn, ve, hdot, psi, psidot) -> np.ndarray:
 def _check_common(seed, wind_amplitude, Ts, duration) -> tuple[int, float, float, float]:
     return (
         _seed(seed),
-        positive_float("wind_amplitude", wind_amplitude),
+        nonnegative_float("wind_amplitude", wind_amplitude),
         positive_float("Ts", Ts),
         positive_float("duration", duration),
     )
+
+
+def nonnegative_float(name: str, value) -> float:
+    """Return ``value`` as a float after checking that it is finite and >= 0."""
+    if value == 0 and not isinstance(value, (bool, str)):
+        return 0.0
+    return positive_float(name, value)
+
+
+def _wind(n_steps: int, Ts: float, seed: int, amplitude: float) -> np.ndarray:
+    """The scenario's gusts (:func:`colored_wind`), or calm air when ``amplitude`` is 0."""
+    if amplitude == 0.0:
+        return np.zeros((n_steps, ND))
+    return colored_wind(n_steps, Ts, seed=seed, amplitude=amplitude, correlation_time=WIND_CORRELATION_TIME)
+
+
+def _design_bound(wind_amplitude: float, wind_bound) -> float:
+    """The robust controllers' bound: ``wind_bound`` if given, else the gusts' or :data:`DESIGN_WIND_BOUND`."""
+    if wind_bound is not None:
+        return positive_float("wind_bound", wind_bound)
+    return wind_amplitude if wind_amplitude > 0 else DESIGN_WIND_BOUND
 
 
 def _n_steps(Ts: float, duration: float) -> int:
@@ -427,7 +463,8 @@ def climb_forward_land(
     seed : int, optional
         Seed of the wind realisation, default 0.
     wind_amplitude : float, optional
-        Bound of every wind component (N), > 0; also the ``wind_bound`` of the scenario.
+        Bound of every wind component (N), >= 0; also the ``wind_bound`` of the scenario
+        (0: calm air, with the robust controllers designed for :data:`DESIGN_WIND_BOUND`).
     Ts : float, optional
         Sampling period (s), default 0.1 (Sec. 5.1).
     duration : float, optional
@@ -463,8 +500,8 @@ def climb_forward_land(
         x0=np.zeros(NX),
         Q=Q_23,
         R=R_23,
-        wind=colored_wind(n_steps, Ts, seed=seed, amplitude=wind_amplitude, correlation_time=WIND_CORRELATION_TIME),
-        wind_bound=wind_amplitude,
+        wind=_wind(n_steps, Ts, seed, wind_amplitude),
+        wind_bound=_design_bound(wind_amplitude, None),
         seed=seed,
         values=values,
         u_ref=Quadcopter().equilibrium_input(),
@@ -505,7 +542,8 @@ def _spiral_reference(t: np.ndarray) -> np.ndarray:
 
 
 def spiral_descent(
-    seed: int = 0, *, wind_amplitude: float = 1.0, Ts: float = 0.1, duration: float = SPI_DURATION
+    seed: int = 0, *, wind_amplitude: float = 0.0, wind_bound: float | None = None, Ts: float = 0.1,
+    duration: float = SPI_DURATION, name: str = "spiral_descent",
 ) -> Scenario:
     """The maneuver of Sec. 5.2: a spiral descent with the body x-axis looking at the centre.
 
@@ -525,13 +563,19 @@ def spiral_descent(
     seed : int, optional
         Seed of the wind realisation, default 0.
     wind_amplitude : float, optional
-        Bound of every wind component (N), > 0; also the ``wind_bound``. The paper does not say
-        whether Sec. 5.2 has wind; we use the gusts of Sec. 5.1 so both maneuvers test the
-        same robustness claim.
+        Bound of the gusts (N), >= 0. Default 0: calm air, as in the paper, which mentions
+        wind only in Sec. 5.1 and the caption of Fig. 2 (docs/design.md, decision 8).
+        :func:`spiral_descent_gusts` flies the gusts of Sec. 5.1 (1 N).
+    wind_bound : float, optional
+        The bound the robust controllers are designed for (N), > 0; by default the gusts'
+        amplitude, or :data:`DESIGN_WIND_BOUND` (1 N) in calm air: the robust NMPC of
+        Sec. 5.2 is the one of Sec. 5.1.
     Ts : float, optional
         Sampling period (s), default 0.1 (Sec. 5.2).
     duration : float, optional
         Simulated time (s), a multiple of ``Ts``; default 65.
+    name : str, optional
+        The scenario's name (its key in :data:`SCENARIOS`).
 
     Returns
     -------
@@ -555,24 +599,27 @@ def spiral_descent(
         "descent_rate": (SPI_DESCENT_RATE, "m/s"),
         "touchdown_time": (_SPI_T_LAND, "s"),
         "Q_psi_weight": (SPI_PSI_WEIGHT, "(0 in eq. (24))"),
-        "wind_correlation_time": (WIND_CORRELATION_TIME, "s"),
     }
+    if wind_amplitude > 0:
+        values["wind_correlation_time"] = (WIND_CORRELATION_TIME, "s")
     description = (
         "Sec. 5.2 of the paper: climb from the ground, hover, then a spiral descent around a vertical axis "
         "with the yaw controlled so that the body x-axis always points at the centre of the spiral; "
         "landing on the take-off point. Weights of eq. (24) except Q[psi, psi] = 10 instead of 0, because "
-        "with a zero weight on psi the yaw would not be controlled at all. Colored wind gusts as in Sec. 5.1."
+        "with a zero weight on psi the yaw would not be controlled at all. "
+        + ("Colored wind gusts as in Sec. 5.1 (the paper flies Sec. 5.2 without wind)." if wind_amplitude > 0
+           else "No wind, as in the paper.")
     )
     return Scenario(
-        name="spiral_descent",
+        name=str(name),
         description=description,
         Ts=Ts,
         duration=duration,
         x0=np.zeros(NX),
         Q=Q,
         R=R_24,
-        wind=colored_wind(n_steps, Ts, seed=seed, amplitude=wind_amplitude, correlation_time=WIND_CORRELATION_TIME),
-        wind_bound=wind_amplitude,
+        wind=_wind(n_steps, Ts, seed, wind_amplitude),
+        wind_bound=_design_bound(wind_amplitude, wind_bound),
         seed=seed,
         values=values,
         u_ref=Quadcopter().equilibrium_input(),
@@ -580,8 +627,32 @@ def spiral_descent(
     )
 
 
+def spiral_descent_gusts(
+    seed: int = 0, *, wind_amplitude: float = 1.0, Ts: float = 0.1, duration: float = SPI_DURATION
+) -> Scenario:
+    """The spiral of Sec. 5.2 flown in the colored gusts of Sec. 5.1 (a variant; the paper has no wind there).
+
+    Parameters
+    ----------
+    seed : int, optional
+        Seed of the wind realisation, default 0.
+    wind_amplitude : float, optional
+        Bound of every wind component (N), > 0; also the ``wind_bound``.
+    Ts, duration : float, optional
+        As for :func:`spiral_descent`.
+
+    Returns
+    -------
+    Scenario
+        Named ``"spiral_descent_gusts"``.
+    """
+    return spiral_descent(seed, wind_amplitude=positive_float("wind_amplitude", wind_amplitude), Ts=Ts,
+                          duration=duration, name="spiral_descent_gusts")
+
+
 #: Scenario factories by name; ``SCENARIOS[name](seed)`` builds one.
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "climb_forward_land": climb_forward_land,
     "spiral_descent": spiral_descent,
+    "spiral_descent_gusts": spiral_descent_gusts,
 }

@@ -1,7 +1,10 @@
 """Claims about the four algorithms: problems (14), (17), (22) and Algorithm 2.
 
 Every closed-loop claim runs the paper's maneuvers with the paper's weights, N = 3 and
-the seeded 1 N colored wind; the runs are module-scoped fixtures shared by the tests.
+the seeded 1 N colored wind (Sec. 5.1; the spiral of Sec. 5.2 without wind); the runs are
+module-scoped fixtures shared by the tests. The controllers here read the last move of the
+warm start (16) as hover (``warm_start="hover"``, the reading of the proof of Theorem 1);
+the paper's literal reading has its own tests in ``tests/test_paper_results.py``.
 """
 
 from __future__ import annotations
@@ -21,12 +24,14 @@ from contractive_mpc.scenarios import climb_forward_land, spiral_descent
 from contractive_mpc.simulation import simulate
 
 SOLVER = "CLARABEL"
+WARM_START = "hover"
 ROBUST = ("tube", "iterated")
 CONTRACTIVE = ("contractive", "tube", "iterated")
 
 
 def make(name, model, scenario, **kwargs):
     extra = {"wind_bound": scenario.wind_bound} if name in ROBUST else {}
+    kwargs.setdefault("warm_start", WARM_START)
     return cm.ALGORITHMS[name](model, scenario.Q, scenario.R, horizon=3, solver=SOLVER, **extra, **kwargs)
 
 
@@ -144,7 +149,8 @@ def test_J0_is_the_cost_of_the_warm_start_along_its_nonlinear_prediction(model, 
 
 
 def test_a_failed_solve_falls_back_to_the_warm_start_remark3(model, climb):
-    ctrl = cm.PlainNMPC(model, climb.Q, climb.R, solver="SCS", solver_options={"max_iters": 2})
+    ctrl = cm.PlainNMPC(model, climb.Q, climb.R, solver="SCS", solver_options={"max_iters": 2},
+                        warm_start=WARM_START)
     x_ref, u_ref = hover_step_inputs(climb)
     x = np.zeros(12)
     x[2] = -0.5
@@ -156,7 +162,8 @@ def test_a_failed_solve_falls_back_to_the_warm_start_remark3(model, climb):
 
 def test_an_inaccurate_solve_verified_feasible_is_applied_not_thrown_away(model, climb):
     # Tolerances Clarabel cannot reach: it stops at "AlmostSolved" (cvxpy: optimal_inaccurate).
-    ctrl = cm.ContractiveNMPC(model, climb.Q, climb.R, solver_options={
+    # qp_solver=None: the cone solver itself (the QP-first screening would settle it exactly).
+    ctrl = cm.ContractiveNMPC(model, climb.Q, climb.R, qp_solver=None, warm_start=WARM_START, solver_options={
         "tol_gap_abs": 1e-15, "tol_gap_rel": 1e-15, "tol_feas": 1e-15, "max_iter": 60})
     x_ref, u_ref = hover_step_inputs(climb)
     x = np.zeros(12)
@@ -164,7 +171,7 @@ def test_an_inaccurate_solve_verified_feasible_is_applied_not_thrown_away(model,
     res = ctrl.solve(x, x_ref, u_ref, np.zeros((3, 3)))
     assert res.status == cp.OPTIMAL_INACCURATE and not res.fallback
     assert res.J < res.J0  # a real improvement on the warm start, within (15)
-    exact = cm.ContractiveNMPC(model, climb.Q, climb.R).solve(x, x_ref, u_ref, np.zeros((3, 3)))
+    exact = cm.ContractiveNMPC(model, climb.Q, climb.R, warm_start=WARM_START).solve(x, x_ref, u_ref, np.zeros((3, 3)))
     assert np.allclose(res.u, exact.u, atol=1e-3)
 
 
@@ -175,11 +182,25 @@ def test_J_never_exceeds_J0_at_any_step_eq15(runs, name):
     assert np.all(r.J <= r.J0 * (1 + 1e-6) + 1e-8), np.max(r.J - r.J0)
 
 
-@pytest.mark.parametrize("name", ROBUST)
+@pytest.mark.parametrize("name", ["tube"])
 def test_J_delta_never_exceeds_J0_delta_at_any_step_eq21(runs, name):
     r = runs[name]
     assert np.all(np.isfinite(r.J_delta))
     assert np.all(r.J_delta <= r.J0_delta * (1 + 1e-6) + 1e-8), np.max(r.J_delta - r.J0_delta)
+
+
+def test_every_pass_of_algorithm2_respects_its_own_bounds_eq42(model, climb):
+    """With bounds="previous_pass", pass q + 1 is bounded by the cost of pass q's sequence (41)-(42)."""
+    ctrl = make("iterated", model, climb)
+    x = np.zeros(12)
+    x[[2, 3, 6]] = [0.5, 0.4, 0.2]
+    x_ref, u_ref = hover_step_inputs(climb, k=100)
+    for _ in range(30):
+        res = ctrl.solve(x, x_ref, u_ref, np.zeros((3, 3)))
+        assert not res.fallback
+        assert res.J <= res.J_bound * (1 + 1e-6) + 1e-8
+        assert res.J_delta <= res.J_delta_bound * (1 + 1e-6) + 1e-8
+        x = model.step(x, res.u0, np.zeros(3))
 
 
 @pytest.mark.parametrize("name", list(cm.ALGORITHMS))
@@ -248,7 +269,7 @@ def test_optimal_cost_is_non_increasing_regulating_to_hover_eq18(model, climb):
 
 # ---------------------------------------------------------------- Algorithm 2
 def test_every_inner_iterate_respects_the_instant_bound_J0(model, climb):
-    ctrl = make("iterated", model, climb)
+    ctrl = make("iterated", model, climb, bounds="instant")
     x = np.zeros(12)
     x[[2, 3, 6]] = [0.5, 0.4, 0.2]
     x_ref, u_ref = hover_step_inputs(climb, k=100)
@@ -294,7 +315,8 @@ def test_solvers_agree_on_u_star(model, climb, name, solvers):
                "OSQP": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200000, "polishing": True}}
     for solver in solvers:
         extra = {"wind_bound": climb.wind_bound} if name in ROBUST else {}
-        other = cm.ALGORITHMS[name](model, climb.Q, climb.R, solver=solver, solver_options=options[solver], **extra)
+        other = cm.ALGORITHMS[name](model, climb.Q, climb.R, solver=solver, solver_options=options[solver],
+                                    warm_start=WARM_START, **extra)
         res = other.solve(x, x_ref, u_ref, d)
         assert res.status == cp.OPTIMAL
         assert np.allclose(res.u, reference.u, atol=1e-2), np.max(np.abs(res.u - reference.u))

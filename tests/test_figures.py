@@ -213,7 +213,7 @@ def test_fig2_reaches_3m_and_is_on_the_ground_at_touchdown(full):
     h = d["x"][:, 2]
     print(f"max altitude {h.max():.3f} m, altitude at touchdown {h[k]:.4f} m")
     assert h.max() == pytest.approx(3.0, abs=0.3)  # measured 3.111 m
-    assert abs(h[k]) <= 0.05  # measured 0.046 m
+    assert abs(h[k]) <= 0.07  # measured 0.056 m with the paper's warm start (16), 0.046 m with "hover"
 
 
 @pytest.mark.parametrize("name", ["fig2_climb", "fig4_spiral"])
@@ -260,11 +260,9 @@ def test_fig4b_J_is_small_in_the_last_second(full):
     assert J[-10:].max() <= 0.1 * J.max()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Sec. 5.2 says J tends to zero once the quadcopter is on the ground. Here the 1 N gusts go on after "
-    "touchdown and the model has no ground contact, so the vehicle is blown about at h = 0: measured median "
-    "J 60 after touchdown against 35 during the spiral."))
 def test_fig4b_J_tends_to_zero_after_touchdown_as_in_the_paper(full):
+    # Sec. 5.2 flies without wind (docs/design.md, decision 8); in the 1 N gusts of Sec. 5.1 the vehicle
+    # is blown about at h = 0 after touchdown (no ground contact) and J does not fall (median 60 against 35).
     d = full["fig4_spiral"]
     t = d["times"]
     after = t >= float(d["touchdown_time"]) - 1e-9

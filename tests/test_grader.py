@@ -337,7 +337,8 @@ def test_reference_warm_start_and_cost_are_the_package_ones():
     inst = make_instance("j0", 3, "t")
     Q, R, P = (np.array(inst[k]) for k in "QRP")
     u_prev, u_ref, x_ref, x0 = (np.array(inst[k]) for k in ("u_prev", "u_ref", "x_ref", "x0"))
-    ctrl = cm.PlainNMPC(cm.DiscreteModel(cm.Pendulum()), Q, R, horizon=len(u_ref), terminal=P)
+    # The homework asks for the warm start read as hover (the reading of the proof of Theorem 1).
+    ctrl = cm.PlainNMPC(cm.DiscreteModel(cm.Pendulum()), Q, R, horizon=len(u_ref), terminal=P, warm_start="hover")
     ctrl._previous = u_prev
     u0 = ctrl.warm_start(u_ref)
     np.testing.assert_array_equal(ns["shift_warm_start"](u_prev, u_ref), u0)

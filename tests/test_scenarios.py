@@ -40,7 +40,17 @@ def test_same_seed_same_wind_and_reference():
 
 def test_different_seeds_different_wind():
     assert not np.allclose(colored_wind(400, 0.1, seed=0), colored_wind(400, 0.1, seed=1))
-    assert not np.allclose(spiral_descent(seed=0).wind, spiral_descent(seed=1).wind)
+    gusts = SCENARIOS["spiral_descent_gusts"]
+    assert not np.allclose(gusts(seed=0).wind, gusts(seed=1).wind)
+
+
+def test_the_spiral_of_sec52_is_flown_without_wind_as_in_the_paper():
+    """Only Sec. 5.1 and Fig. 2 mention wind; the robust controllers keep their 1 N design bound."""
+    calm, gusts = spiral_descent(seed=3), SCENARIOS["spiral_descent_gusts"](seed=3)
+    assert not np.any(calm.wind) and calm.wind_bound == 1.0
+    assert np.abs(gusts.wind).max() == pytest.approx(1.0) and gusts.name == "spiral_descent_gusts"
+    np.testing.assert_array_equal(calm.reference(calm.times)[0], gusts.reference(gusts.times)[0])
+    assert "no wind" in calm.caption() and "colored gusts" in gusts.caption()
 
 
 @pytest.mark.parametrize("amplitude", [1.0, 0.3])
@@ -98,7 +108,8 @@ def test_scenario_shapes_and_immutability(name):
         s.values["x"] = (1.0, "m")
     assert all(isinstance(v, tuple) and len(v) == 2 and isinstance(v[1], str) for v in s.values.values())
     caption = s.caption()
-    assert "\n" not in caption and "wind correlation time 2 s" in caption
+    assert "\n" not in caption
+    assert ("wind correlation time 2 s" in caption) == bool(np.any(s.wind))
 
 
 def test_weights_are_the_papers(cfl, spiral):
@@ -225,8 +236,8 @@ def test_colored_wind_bad_inputs(kwargs, name):
     ("kwargs", "name"),
     [
         ({"Ts": -0.1}, "Ts"),
-        ({"wind_amplitude": 0.0}, "wind_amplitude"),
         ({"wind_amplitude": -1.0}, "wind_amplitude"),
+        ({"wind_amplitude": float("nan")}, "wind_amplitude"),
         ({"duration": 0.0}, "duration"),
         ({"duration": 10.05}, "duration"),
         ({"seed": -3}, "seed"),

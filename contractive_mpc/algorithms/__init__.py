@@ -1,8 +1,14 @@
-"""The four algorithms of the paper, one module each, sharing one linearization module."""
+"""The four algorithms of the paper, one module each, sharing one linearization module.
+
+The math a student reads is in :mod:`.plain` (14), :mod:`.contractive` (15)-(17),
+:mod:`.tube` (19)-(22) and :mod:`.iterated` (Algorithm 2); the extension point for
+constraints of your own in :mod:`.extension`; the solver plumbing in :mod:`.backends`.
+"""
 
 from .contractive import ContractiveNMPC
-from .iterated import IteratedRobustNMPC, iterate
-from .plain import CONE_SOLVERS, SOLVERS, PlainNMPC
+from .extension import ConstraintGroups, Prediction
+from .iterated import ITERATION_BOUNDS, IteratedRobustNMPC, iterate
+from .plain import WARM_STARTS, PlainNMPC
 from .result import Controller, SolveResult
 from .tube import TubeRobustNMPC, outer_tube
 
@@ -14,6 +20,6 @@ ALGORITHMS = {
 }
 
 __all__ = [
-    "ALGORITHMS", "CONE_SOLVERS", "SOLVERS", "ContractiveNMPC", "Controller", "IteratedRobustNMPC", "PlainNMPC",
-    "SolveResult", "TubeRobustNMPC", "iterate", "outer_tube",
+    "ALGORITHMS", "ITERATION_BOUNDS", "WARM_STARTS", "ConstraintGroups", "ContractiveNMPC", "Controller",
+    "IteratedRobustNMPC", "PlainNMPC", "Prediction", "SolveResult", "TubeRobustNMPC", "iterate", "outer_tube",
 ]

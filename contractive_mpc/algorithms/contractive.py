@@ -2,7 +2,7 @@
 
 (15) ``J(k) <= J0(k)``: the cost of the decision may not exceed the cost ``J0(k)`` of
 the warm start ``u^0`` of (16). It is a convex quadratic constraint, so the problem is a
-second-order cone program and OSQP cannot take it.
+second-order cone program and a QP solver cannot take it whole.
 
 How it is written
 -----------------
@@ -21,10 +21,11 @@ The LTV model is linearized along the prediction under ``u^0`` itself, so ``du =
 reproduces that prediction exactly and costs ``J0(k)``: the minimum of (14) is at most
 ``J0(k)`` without (15), and (15) cannot cut it off. Its multiplier is zero, which is what
 the paper reports ("this constraint is never active", Sec. 5.1): it bounds the search
-space, it does not shape the solution. It becomes active when the bound and the model
-come from different linearizations, as in the inner iterations of Algorithm 2
-(:mod:`contractive_mpc.algorithms.iterated`), where ``J0(k)`` stays the bound of the
-time instant while the model moves.
+space, it does not shape the solution. It can become active when the bound and the model
+come from different linearizations, as in the inner iterations of Algorithm 2 with the bound
+of the instant (:mod:`contractive_mpc.algorithms.iterated`). Because the problem without
+(15) already satisfies it, the QP-first screening
+(:mod:`contractive_mpc.algorithms.backends.screening`) settles every such solve with the QP.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
+from .backends import SCREEN_RTOL, ConeCheck
 from .plain import PlainNMPC, assign
 
 
@@ -39,17 +41,24 @@ class ContractiveNMPC(PlainNMPC):
     """Contractive NMPC, problem (17): (14) with ``J(k) <= J0(k)`` (15).
 
     Takes the parameters of :class:`~contractive_mpc.algorithms.plain.PlainNMPC`;
-    ``solver`` must handle second-order cones (CLARABEL or SCS).
+    ``solver`` must handle second-order cones (CLARABEL by default; any installed cvxpy
+    solver with SOC support).
     """
 
     name = "contractive"
-    needs_cone = True
 
     def _extra_constraints(self) -> dict[str, list[cp.Constraint]]:
         constraints = super()._extra_constraints()
-        self.sqrt_J0 = cp.Parameter(nonneg=True, name="sqrt_J0")
+        self.sqrt_J0 = cp.Parameter(nonneg=True, name="sqrt_J0", value=0.0)
         constraints["(15)"] = [cp.norm(self.cost_residual) <= self.sqrt_J0]  # J(k) <= J0(k), J = |r|^2
         return constraints
+
+    def _cone_check(self, label: str) -> ConeCheck:
+        if label != "(15)":
+            return super()._cone_check(label)
+        # |r| <= sqrt(J0) at the QP point, in numpy (cvxpy's own evaluation takes 0.16 ms).
+        return ConeCheck(label, self.constraints[label],
+                         lambda: np.sqrt(self._cost_value()) <= float(self.sqrt_J0.value) * (1.0 + SCREEN_RTOL))
 
     def _prepare(self, lin, x_ref, u_ref, bounds) -> dict:
         extra = super()._prepare(lin, x_ref, u_ref, bounds)
@@ -58,3 +67,11 @@ class ContractiveNMPC(PlainNMPC):
 
     def _bound_roots(self) -> dict[str, cp.Parameter]:
         return {**super()._bound_roots(), "(15)": self.sqrt_J0}
+
+    def _math(self) -> list[tuple[str, str, str]]:
+        return super()._math() + [
+            ("(15)", r"\mathcal J(k) \le \mathcal J_0(k) \iff \|r\|_2 \le \sqrt{\mathcal J_0(k)},\quad "
+                     r"\mathcal J = \|r\|_2^2 \text{ (the same set: exact)}",
+             "J(k) <= J0(k), J0 the cost of the warm start (16); written as the cone |r| <= sqrt(J0) with "
+             "J = |r|^2, r = (L_Q (x_i - x_ref_i), L_R (u_i - u_ref_i), L_P (x_N - x_ref_N)): the same set, exactly"),
+        ]

@@ -7,17 +7,26 @@ with :class:`~contractive_mpc.algorithms.plain.PlainNMPC` iterated to convergenc
 finds a fixed point of successive linearization, which is a KKT point of the nonlinear
 program (5).
 
-Which ``J0`` bounds iteration ``q``
------------------------------------
-The bounds of (15) and (21) are those of the time instant, ``J0(k)`` and
-``J0^Delta(k)`` computed from the warm start ``u^0`` (16), and stay fixed over the
-iterations (Algorithm 2 never recomputes them). Consequence, tested: every accepted
-iterate satisfies ``J^{*,q}(k) <= J0(k)``, measured on its own linearization. Because the
-model of iteration ``q >= 1`` is linearized along ``u^{*,q-1}`` while ``J0(k)`` came from
-``u^0``, ``du = 0`` no longer costs ``J0(k)``, and (15) can be active (or even
-infeasible, when linearization error makes ``u^{*,q-1}`` cost more than ``J0(k)``). An
-infeasible or failed iteration stops the loop and the last accepted iterate is applied;
-the loop "can be stopped at any time" (Sec. 4).
+Which ``J0`` bounds pass ``q`` (docs/design.md, decision 10)
+----------------------------------------------------------
+Algorithm 2 does not say. Two readings, both offered (``bounds=``):
+
+``"previous_pass"`` (default)
+    The proof of Theorem 3, (41)-(42), bounds pass ``q + 1`` by the cost of pass ``q``:
+    ``J^{q+1}(k) <= J^q(k)``. Here the bounds of pass ``q >= 1`` are ``J0`` and ``J0^Delta``
+    of the previous pass's sequence ``u^{*,q-1}`` on its own (new) linearization, i.e. its
+    nonlinear prediction. ``du = 0`` then attains the bound at every pass, as at the first, so
+    no later pass can be infeasible, and the costs of the passes do not increase
+    (``J^{*,q} <= J0^q``).
+``"instant"``
+    ``J0(k)`` and ``J0^Delta(k)`` of the warm start ``u^0`` (16) stay the bounds for every pass
+    of the instant. Since pass ``q >= 1`` is linearized along ``u^{*,q-1}``, ``du = 0`` no
+    longer costs ``J0(k)``: (15) can be active, or infeasible when linearization error makes
+    ``u^{*,q-1}`` cost more than ``J0(k)``.
+
+An infeasible or failed pass stops the loop and the last accepted iterate is applied; the loop
+"can be stopped at any time" (Sec. 4). The numbers of both readings (infeasible passes,
+tracking, passes per instant) are in docs/design.md, decision 10, and lesson 8.
 """
 
 from __future__ import annotations
@@ -26,15 +35,19 @@ import time
 
 import numpy as np
 
+from ..errors import InvalidInputError
 from ..linearization import linearize_rollout
-from ..validation import positive_float, positive_int
+from ..validation import as_array, positive_float, positive_int
 from .plain import PlainNMPC
 from .result import SolveResult
 from .tube import TubeRobustNMPC
 
+#: Readings of the bounds of the later passes of Algorithm 2 (module docstring).
+ITERATION_BOUNDS = ("previous_pass", "instant")
+
 
 def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 3, tolerance: float = 1e-3,
-            u_init=None) -> SolveResult:
+            u_init=None, bounds: str = "previous_pass") -> SolveResult:
     """Algorithm 2 at one instant, for any problem class of the package.
 
     Parameters
@@ -49,12 +62,15 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
         ``eps`` of Step 6, in input units.
     u_init : array_like, shape (N, nu), optional
         Initial sequence ``u^0``; the controller's warm start (16) by default.
+    bounds : {"previous_pass", "instant"}, optional
+        The bounds of (15) and (21) at passes ``q >= 1`` (module docstring).
 
     Returns
     -------
     SolveResult
-        With ``iterations``, ``iteration_costs`` (``J^{*,q}``) and ``iteration_steps``
-        (``||u^{*,q} - u^{*,q-1}||_inf``). The controller's warm start is updated.
+        With ``iterations``, ``iteration_costs`` (``J^{*,q}``), ``iteration_steps``
+        (``||u^{*,q} - u^{*,q-1}||_inf``) and ``iteration_paths``. ``J0`` and ``J0_delta`` are
+        the bounds of the first pass (the instant's). The controller's warm start is updated.
 
     Notes
     -----
@@ -63,18 +79,28 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
     unless a later pass was infeasible or failed.
     """
     start = time.perf_counter()
+    if not isinstance(controller, PlainNMPC):
+        raise InvalidInputError(f"controller: expected a problem class of the package (PlainNMPC or a subclass), "
+                                f"got {type(controller).__name__}")
     max_iterations = positive_int("max_iterations", max_iterations)
     tolerance = positive_float("tolerance", tolerance)
+    if not isinstance(bounds, str) or bounds not in ITERATION_BOUNDS:
+        raise InvalidInputError(f"bounds: expected one of {ITERATION_BOUNDS}, got {bounds!r}")
     x, x_ref, u_ref, d = controller._check_step_inputs(x, x_ref, u_ref, d)
-    u0 = controller.warm_start(u_ref) if u_init is None else np.array(u_init, dtype=float)
+    u0 = (controller.warm_start(u_ref) if u_init is None
+          else as_array("u_init", u_init, (controller.horizon, controller.model.nu)))
     lin = linearize_rollout(controller.model, x, u0, d)  # Step 1-3 at q = 0
-    bounds = controller._instant_bounds(lin, x_ref, u_ref)  # J0(k), J0^Delta(k): fixed for the instant
-    accepted, accepted_lin, status = None, lin, "not solved"
-    costs, steps = [], []
+    instant = controller._instant_bounds(lin, x_ref, u_ref)  # J0(k), J0^Delta(k) of u^0
+    pass_bounds = instant
+    accepted, accepted_lin, status, accepted_status = None, lin, "not solved", None
+    costs, steps, paths = [], [], []
     for q in range(max_iterations):
         if q > 0:  # Step 6 "else": u^q = u^{*,q-1}, back to Step 2
             lin = linearize_rollout(controller.model, x, accepted["u"], d)
-        status, out = controller._solve_linearized(lin, x_ref, u_ref, bounds)  # Step 4-5
+            if bounds == "previous_pass":  # (41)-(42): bounded by the previous pass's cost
+                pass_bounds = controller._instant_bounds(lin, x_ref, u_ref)
+        status, out = controller._solve_linearized(lin, x_ref, u_ref, pass_bounds)  # Step 4-5
+        paths.append(out["path"])
         if "u" not in out:  # infeasible or failed: stop, keep the last accepted iterate
             break
         accepted, accepted_lin, accepted_status = out, lin, status
@@ -86,8 +112,10 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
         status, out = accepted_status, accepted
     else:
         out = {}
-    result = controller._result(status, out, accepted_lin, bounds, start, iterations=max(len(costs), 1),
-                                iteration_costs=tuple(costs), iteration_steps=tuple(steps))
+    result = controller._result(status, out, accepted_lin if accepted is not None else lin, instant, start, x=x,
+                                d=d, paths=tuple(paths), iterations=max(len(costs), 1),
+                                iteration_costs=tuple(costs), iteration_steps=tuple(steps),
+                                iteration_paths=tuple(paths))
     controller._previous = result.u
     return result
 
@@ -103,19 +131,24 @@ class IteratedRobustNMPC(TubeRobustNMPC):
         Passes at most per instant (3 in Sec. 5.3).
     tolerance : float, optional
         ``eps`` of Step 6 (rad/s for the quadcopter): 0.1 rad/s, 0.05 % of the hover speed.
-        On Sec. 5.1 it takes 2.3 passes per instant on average against 2.8 at 0.01 rad/s,
-        and the same RMS position error to 0.1 mm (0.3576 m against 0.3574 m).
+    bounds : {"previous_pass", "instant"}, optional
+        The bounds of (15) and (21) at the later passes (:mod:`.iterated`).
     **kwargs
         Those of :class:`~contractive_mpc.algorithms.tube.TubeRobustNMPC`.
     """
 
     name = "iterated"
 
-    def __init__(self, model, Q, R, *, max_iterations: int = 3, tolerance: float = 0.1, **kwargs):
+    def __init__(self, model, Q, R, *, max_iterations: int = 3, tolerance: float = 0.1,
+                 bounds: str = "previous_pass", **kwargs):
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_float("tolerance", tolerance)
+        if not isinstance(bounds, str) or bounds not in ITERATION_BOUNDS:
+            raise InvalidInputError(f"bounds: expected one of {ITERATION_BOUNDS}, got {bounds!r}")
+        self.bounds = bounds
         super().__init__(model, Q, R, **kwargs)
 
     def solve(self, x, x_ref, u_ref, d) -> SolveResult:
         """One instant of Algorithm 2; see :func:`iterate`."""
-        return iterate(self, x, x_ref, u_ref, d, max_iterations=self.max_iterations, tolerance=self.tolerance)
+        return iterate(self, x, x_ref, u_ref, d, max_iterations=self.max_iterations, tolerance=self.tolerance,
+                       bounds=self.bounds)

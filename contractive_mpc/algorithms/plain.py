@@ -3,7 +3,8 @@
 At every instant ``k`` the controller
 
 1. forms the warm start ``u^0`` of (16): the previous optimal sequence shifted by one
-   move, its last move the reference input (hover);
+   move, its last move ``0`` (``warm_start="paper"``, rotor speeds 0) or the reference input
+   (``warm_start="hover"``), docs/design.md, decision 7;
 2. linearizes the plant along the nonlinear prediction from ``x_k`` under ``u^0``
    (docs/design.md, decision 1), which gives the LTV model (9) with ``x~_{k|k} = 0``;
 3. solves the convex problem (14) in the deviations ``dx, du`` from that trajectory,
@@ -17,39 +18,43 @@ The decision variables are the deviations ``du_i = u_i - u^r_i`` and
 
 where ``L^T L`` factors each weight. ``L_P e_N`` is passed as its own Parameter so the
 problem stays DPP (a Parameter times a Parameter is not).
+
+Your own constraints: :meth:`PlainNMPC.add_constraint` (see
+:mod:`contractive_mpc.algorithms.extension`). The math as text: :meth:`PlainNMPC.describe`.
+How a solve reaches its solver: :mod:`contractive_mpc.algorithms.backends`.
 """
 
 from __future__ import annotations
 
 import time
-import warnings
+from collections.abc import Callable
 
 import cvxpy as cp
 import numpy as np
 
 from ..cost import TerminalWeights, quadratic_cost, weight_factor
 from ..discretization import DiscreteModel
-from ..errors import InvalidInputError, NonFinitePredictionError, SolverNotSupportedError
+from ..errors import (
+    ConstraintError,
+    InvalidInputError,
+    NonFinitePredictionError,
+    ProblemCompiledError,
+)
 from ..linearization import Linearization, linearize_rollout
 from ..validation import as_array, positive_int, weight_matrix
-from .clarabel_program import ClarabelProgram
+from . import describe as _describe
+from .backends import BACKENDS, IN_PLACE_SOLVERS, SCREEN_RTOL, ConeCheck, SolveOutcome, generic_check, make_backend
+from .backends.solvers import check_options, is_linear_constraint, solver_name
+from .extension import ConstraintGroups, Prediction, build_group
 from .result import SolveResult
 
-SOLVERS = ("CLARABEL", "SCS", "OSQP")
-CONE_SOLVERS = ("CLARABEL", "SCS")
-#: How a solve reaches the solver: "direct" updates a compiled Clarabel problem in place
-#: (:class:`~contractive_mpc.algorithms.clarabel_program.ClarabelProgram`), "cvxpy" calls
-#: ``Problem.solve``; "auto" is "direct" for CLARABEL and "cvxpy" for the others.
-BACKENDS = ("auto", "direct", "cvxpy")
+#: Readings of the last move of the warm start (16): ``"paper"`` takes the paper's ``0``
+#: literally (rotor speeds 0), ``"hover"`` reads it as the reference input (``u~ = 0``).
+WARM_STARTS = ("paper", "hover")
 
-# Clarabel's defaults (1e-8) declare "AlmostSolved" (cvxpy: optimal_inaccurate) on about
-# 1 % of the Sec. 5.2 steps of the tube problem, whose residuals stall near 5e-8: measured
-# on this package. 1e-7 is still far below anything the closed loop can feel.
-DEFAULT_SOLVER_OPTIONS = {
-    "CLARABEL": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7},
-    "SCS": {},
-    "OSQP": {},
-}
+# Largest number of decision entries (dx and du) for which "auto" picks the dense active-set
+# QP solver DAQP; above it the sparse interior-point PIQP (see benchmarks/README.md).
+DENSE_QP_LIMIT = 400
 
 # Constraint violation (in the constraint's own units, relative to 1 + |rhs|) below which an
 # "optimal_inaccurate" solution is verified feasible and applied; see PlainNMPC._accept.
@@ -58,6 +63,10 @@ FEASIBILITY_TOL = 1e-6
 # A dual value above this (the multiplier is dimensionless for (15) and (21)) marks a
 # constraint active; interior-point solvers return about 1e-9 for inactive ones.
 ACTIVE_DUAL_TOL = 1e-5
+
+# Horizon above which the problem would need more memory to compile than a teaching machine
+# has: cvxpy's DPP compilation of the tube problem at N = 500 asked for 14 GiB.
+MAX_HORIZON = 200
 
 
 def assign(parameter: cp.Parameter, value) -> None:
@@ -83,7 +92,7 @@ class PlainNMPC:
     R : array_like, shape (nu, nu) or (nu,)
         Input weight of (12) (symmetric positive definite).
     horizon : int, optional
-        Prediction horizon N (3 as in Sec. 5).
+        Prediction horizon N (3 as in Sec. 5), at most :data:`MAX_HORIZON`.
     terminal : {"dare", "lyapunov"} or array_like, optional
         Terminal weight ``P`` of (12). A method name computes it with
         :func:`~contractive_mpc.cost.terminal_weight` at every sampling instant, as
@@ -91,91 +100,160 @@ class PlainNMPC:
         (:meth:`Model.equilibrium_near`; hover at the predicted heading for the
         quadcopter), cached per equilibrium. A matrix fixes it. The Lyapunov equation
         (13) has no solution at hover (see :mod:`contractive_mpc.cost`).
-    solver : {"CLARABEL", "SCS", "OSQP"}, optional
-        The solver, by name. OSQP takes quadratic programs only.
+    solver : str, optional
+        The solver of the whole problem, by cvxpy name: any installed cvxpy solver that can
+        take it (a QP solver for (14); a second-order cone solver once (15) or (21) is in).
+        ``"auto"``: DAQP (dense, active set) or PIQP (sparse, interior point, long horizons)
+        for a QP, CLARABEL for a cone program.
     solver_options : dict, optional
-        Solver settings by name, over the package's defaults (``DEFAULT_SOLVER_OPTIONS``).
+        The solver's settings by name, over the package's defaults; checked now.
+    qp_solver : str or None, optional
+        The QP-first screening of the cone constraints (15), (21) and any of yours
+        (:mod:`~contractive_mpc.algorithms.backends.screening`): the problem without them is
+        solved by this QP solver first and the whole problem only when a cone is violated.
+        ``"auto"`` as for ``solver``; ``None`` solves the whole problem every time. Unused
+        by a problem without cones.
+    qp_solver_options : dict, optional
+        The QP solver's settings by name.
     backend : {"auto", "direct", "cvxpy"}, optional
-        "direct" (CLARABEL only) compiles the problem once and updates Clarabel's data in
-        place at every solve (:class:`~contractive_mpc.algorithms.clarabel_program.ClarabelProgram`,
-        the same problem and solution, a third of the time at N = 3); "cvxpy" calls
-        ``problem.solve`` every time. "auto": "direct" for CLARABEL, else "cvxpy".
+        "direct" compiles the problem once and updates the solver's data in place at every
+        solve (CLARABEL, DAQP, PIQP); "cvxpy" calls ``problem.solve`` every time (any
+        solver). "auto": "direct" where the solver allows it.
+    warm_start : {"paper", "hover"}, optional
+        The last move of the warm start ``u^0`` of (16), which the paper writes ``0``.
+        ``"paper"`` (default) reads it literally: rotor speeds 0 on the last move.
+        ``"hover"`` reads it as the reference input (the ``0`` of a deviation). See
+        :meth:`warm_start` and docs/design.md, decision 7.
 
     Attributes
     ----------
     problem : cvxpy.Problem
         The problem, built once; every step updates its Parameters. After a solve its
-        variables and dual values hold the solution on either backend; ``problem.status``
+        variables and dual values hold the solution on every backend; ``problem.status``
         and ``problem.value`` are cvxpy's own and are set by ``backend="cvxpy"`` only (the
         :class:`SolveResult` carries both).
-    constraints : dict of str to list of cvxpy.Constraint
-        The constraints grouped by the paper's equation numbers.
+    constraints : ConstraintGroups
+        The constraints grouped by the paper's equation numbers (and your labels), read-only.
+    prediction : Prediction
+        The predicted trajectory as cvxpy expressions, for constraints of your own.
     """
 
     name = "plain"
-    #: Whether the problem has second-order cone constraints (then OSQP cannot take it).
-    needs_cone = False
 
-    def __init__(self, model: DiscreteModel, Q, R, *, horizon: int = 3, terminal="dare",
-                 solver: str = "CLARABEL", solver_options: dict | None = None, backend: str = "auto"):
+    def __init__(self, model: DiscreteModel, Q, R, *, horizon: int = 3, terminal="dare", solver: str = "auto",
+                 solver_options: dict | None = None, qp_solver: str | None = "auto",
+                 qp_solver_options: dict | None = None, backend: str = "auto", warm_start: str = "paper"):
         if not isinstance(model, DiscreteModel):
             raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
         self.model = model
         self.horizon = positive_int("horizon", horizon)
+        if self.horizon > MAX_HORIZON:
+            raise InvalidInputError(
+                f"horizon: expected N <= {MAX_HORIZON}, got {horizon}: compiling the problem needs memory "
+                f"that grows faster than N (14 GiB for the tube problem at N = 500)")
+        if not isinstance(warm_start, str) or warm_start not in WARM_STARTS:
+            raise InvalidInputError(f"warm_start: expected one of {WARM_STARTS}, got {warm_start!r}")
+        self.warm_start_reading = warm_start
+        if not isinstance(backend, str) or backend not in BACKENDS:
+            raise InvalidInputError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        self._backend_choice = backend
         nx, nu = model.nx, model.nu
         self.Q = weight_matrix("Q", Q, nx, definite=False)
         self.R = weight_matrix("R", R, nu, definite=True)
         self._terminal_weight = TerminalWeights(model, self.Q, self.R, terminal)
-        self.P, self._L_P = self._terminal_weight(model.model.equilibrium_state())
-        self.solver = self._check_solver(solver)
-        self.solver_options = {**DEFAULT_SOLVER_OPTIONS[self.solver], **(solver_options or {})}
-        self.backend = self._check_backend(backend)
-        self._program: ClarabelProgram | None = None  # compiled at the first direct solve
+        self._P0 = self._terminal_weight(model.model.equilibrium_state())
+        self.P, self._L_P = self._P0
+        self._solver_choice = solver_name("solver", solver)
+        self._qp_solver_choice = None if qp_solver is None else solver_name("qp_solver", qp_solver)
+        self._solver_options = check_options("solver_options", solver_options)
+        self._qp_solver_options = check_options("qp_solver_options", qp_solver_options)
         self.u_lower = np.asarray(model.model.input_lower, dtype=float)
         self.u_upper = np.asarray(model.model.input_upper, dtype=float)
         self._L_Q, self._L_R = weight_factor(self.Q), weight_factor(self.R)
-        self._build()
+        self._user_groups: dict[str, tuple[tuple, cp.Expression | None]] = {}
         self._previous: np.ndarray | None = None
+        self._solved = False
+        self._declare()
+        self._assemble()
+        self._compile()
+
+    # ------------------------------------------------------------------ fixed after construction
+    @property
+    def solver(self) -> str:
+        """The solver of the whole problem (fixed when the controller is built)."""
+        return self._solver
+
+    @solver.setter
+    def solver(self, value):
+        raise ProblemCompiledError(f"solver: fixed when the controller is built (the problem is compiled for "
+                                   f"{self._solver}); build a new controller with solver={value!r}")
+
+    @property
+    def qp_solver(self) -> str | None:
+        """The QP solver of the screening, or None (fixed when the controller is built)."""
+        return self._qp_solver
+
+    @qp_solver.setter
+    def qp_solver(self, value):
+        raise ProblemCompiledError(f"qp_solver: fixed when the controller is built; build a new controller "
+                                   f"with qp_solver={value!r}")
+
+    @property
+    def backend(self) -> str:
+        """``"direct"`` or ``"cvxpy"``: how the whole problem reaches its solver."""
+        return self._backend_name
+
+    @backend.setter
+    def backend(self, value):
+        raise ProblemCompiledError(f"backend: fixed when the controller is built; build a new controller "
+                                   f"with backend={value!r}")
+
+    @property
+    def solver_options(self) -> dict:
+        """The solver's settings in force: the package's defaults and yours (a copy; fixed when built)."""
+        adapter = IN_PLACE_SOLVERS.get(self._solver) if self._backend_name == "direct" else None
+        return {**(adapter.defaults if adapter else {}), **self._solver_options}
+
+    @property
+    def problem(self) -> cp.Problem:
+        """The cvxpy problem (read-only: add constraints with :meth:`add_constraint`)."""
+        return self._problem
+
+    @problem.setter
+    def problem(self, value):
+        raise ProblemCompiledError("problem: the controller compiles its own problem; add constraints with "
+                                   "ctrl.add_constraint(label, rule) before the first solve")
+
+    @property
+    def constraints(self) -> ConstraintGroups:
+        """The constraints grouped by label, read-only (see :class:`ConstraintGroups`)."""
+        return self._groups
 
     # ------------------------------------------------------------------ set-up
-    def _check_solver(self, solver: str) -> str:
-        name = str(solver).upper()
-        if name not in SOLVERS:
-            raise SolverNotSupportedError(f"solver: expected one of {SOLVERS}, got {solver!r}")
-        if self.needs_cone and name not in CONE_SOLVERS:
-            raise SolverNotSupportedError(
-                f"solver: {name} solves quadratic programs only; {type(self).__name__} has second-order cone "
-                f"constraints ((15) J <= J0 is a convex quadratic constraint). Use one of {CONE_SOLVERS}."
-            )
-        return name
-
-    def _check_backend(self, backend: str) -> str:
-        if backend not in BACKENDS:
-            raise InvalidInputError(f"backend: expected one of {BACKENDS}, got {backend!r}")
-        if backend == "auto":
-            return "direct" if self.solver == "CLARABEL" else "cvxpy"
-        if backend == "direct" and self.solver != "CLARABEL":
-            raise SolverNotSupportedError(f"backend: 'direct' drives CLARABEL only, got solver {self.solver!r}; "
-                                          "use backend='cvxpy'")
-        return backend
-
-    def _build(self) -> None:
+    def _declare(self) -> None:
+        """Variables, Parameters, the cost (12) and the constraint groups of the class."""
         N, nx, nu = self.horizon, self.model.nx, self.model.nu
         self.dx = cp.Variable((N + 1, nx), name="dx")  # x~ of (10): deviation from the linearization trajectory
         self.du = cp.Variable((N, nu), name="du")  # u~ of (10)
         # A_{k+i|k}, B_{k+i|k} of (11), stacked in one Parameter each (one value update per
         # step instead of N); A[i] and B[i] are slices of it.
-        self.A_stack = cp.Parameter((N * nx, nx), name="A")
-        self.B_stack = cp.Parameter((N * nx, nu), name="B_u")
+        self.A_stack = cp.Parameter((N * nx, nx), name="A", value=np.zeros((N * nx, nx)))
+        self.B_stack = cp.Parameter((N * nx, nu), name="B_u", value=np.zeros((N * nx, nu)))
         self.A = [self.A_stack[i * nx:(i + 1) * nx] for i in range(N)]
         self.B = [self.B_stack[i * nx:(i + 1) * nx] for i in range(N)]
-        self.c = cp.Parameter((N, nx), name="c")  # affine residual of the linearization (zero along a rollout)
-        self.e_x = cp.Parameter((N, nx), name="e_x")  # x^r_i - x_ref_i, i < N
-        self.e_u = cp.Parameter((N, nu), name="e_u")  # u^r_i - u_ref_i
+        zeros = np.zeros
+        self.c = cp.Parameter((N, nx), name="c", value=zeros((N, nx)))  # affine residual (zero along a rollout)
+        self.e_x = cp.Parameter((N, nx), name="e_x", value=zeros((N, nx)))  # x^r_i - x_ref_i, i < N
+        self.e_u = cp.Parameter((N, nu), name="e_u", value=zeros((N, nu)))  # u^r_i - u_ref_i
         self.L_P = cp.Parameter((nx, nx), name="L_P", value=self._L_P)
-        self.L_P_e_N = cp.Parameter(nx, name="L_P_e_N")  # L_P (x^r_N - x_ref_N)
-        self.du_lower = cp.Parameter((N, nu), name="du_lower")  # U - u^r
-        self.du_upper = cp.Parameter((N, nu), name="du_upper")
+        self.L_P_e_N = cp.Parameter(nx, name="L_P_e_N", value=zeros(nx))  # L_P (x^r_N - x_ref_N)
+        self.du_lower = cp.Parameter((N, nu), name="du_lower", value=-np.ones((N, nu)))  # U - u^r
+        self.du_upper = cp.Parameter((N, nu), name="du_upper", value=np.ones((N, nu)))
+        # The trajectories themselves, for constraints of your own on the absolute states.
+        self.x_lin = cp.Parameter((N + 1, nx), name="x_lin", value=zeros((N + 1, nx)))
+        self.u_lin = cp.Parameter((N, nu), name="u_lin", value=zeros((N, nu)))
+        self.x_ref = cp.Parameter((N + 1, nx), name="x_ref", value=zeros((N + 1, nx)))
+        self.u_ref = cp.Parameter((N, nu), name="u_ref", value=zeros((N, nu)))
 
         self.stage_terms = (cp.sum_squares((self.dx[:N] + self.e_x) @ self._L_Q.T)
                             + cp.sum_squares((self.du + self.e_u) @ self._L_R.T))
@@ -185,40 +263,187 @@ class PlainNMPC:
         self.cost_residual = cp.hstack([cp.vec((self.dx[:N] + self.e_x) @ self._L_Q.T, order="C"),
                                         cp.vec((self.du + self.e_u) @ self._L_R.T, order="C"),
                                         self.L_P @ self.dx[N] + self.L_P_e_N])
-
-        self.constraints: dict[str, list[cp.Constraint]] = {
+        self.prediction = Prediction(x=self.x_lin + self.dx, u=self.u_lin + self.du, dx=self.dx, du=self.du,
+                                     x_lin=self.x_lin, u_lin=self.u_lin, x_ref=self.x_ref, u_ref=self.u_ref,
+                                     J=self.J, horizon=N)
+        groups = {
             "(14) initial state": [self.dx[0] == 0],  # x~_{k|k} = x_k - x^r_{k|k} = 0
             "(14) LTV model (9)": [self.dx[i + 1] == self.A[i] @ self.dx[i] + self.B[i] @ self.du[i] + self.c[i]
                                    for i in range(N)],
             "U": [self.du >= self.du_lower, self.du <= self.du_upper],
         }
-        self.constraints.update(self._extra_constraints())
-        for label, group in self.constraints.items():
+        groups.update(self._extra_constraints())
+        self._class_groups = {label: tuple(group) for label, group in groups.items()}
+        for label, group in self._class_groups.items():
             for con in group:
                 con.set_label(label)
-        self.problem = cp.Problem(cp.Minimize(self.J), [c for group in self.constraints.values() for c in group])
-        if not self.problem.is_dcp(dpp=True):  # a defect of the class, not of the input
-            raise RuntimeError(f"{type(self).__name__}: the problem is not DPP; cvxpy would recompile it every step")
 
     def _extra_constraints(self) -> dict[str, list[cp.Constraint]]:
         """Constraints a subclass adds to (14); none for the plain problem."""
         return {}
 
+    def _objective_terms(self) -> list:
+        """Terms a subclass adds to the objective besides the cost (12); none here."""
+        return []
+
+    def _assemble(self) -> None:
+        """The problem from the class's groups, the user's groups and their penalties."""
+        groups = dict(self._class_groups)
+        objective = self.J
+        for term in self._objective_terms():
+            objective = objective + term
+        for label, (group, penalty) in self._user_groups.items():
+            groups[label] = group
+            if penalty is not None:
+                objective = objective + penalty
+        problem = cp.Problem(cp.Minimize(objective), [c for group in groups.values() for c in group])
+        if not problem.is_dcp(dpp=True):
+            raise ConstraintError("the problem is not DPP with the constraints added (a Parameter multiplies a "
+                                  "Parameter, or a Parameter enters non-affinely): cvxpy would recompile it at "
+                                  "every step. Write Parameter products as one Parameter.")
+        self._groups = ConstraintGroups(groups)
+        self._problem = problem
+
+    def _cone_labels(self) -> list[str]:
+        """Groups that need a cone solver: the class's (15), (21) and user groups that are not linear."""
+        return [label for label, group in self._groups.items()
+                if not all(is_linear_constraint(c) for c in group)]
+
+    def _cone_check(self, label: str) -> ConeCheck:
+        """The numeric test of one cone group at the QP point (the subclasses give fast ones)."""
+        return generic_check(label, self._groups[label])
+
+    def _resolve_solvers(self, cones: bool) -> tuple[str, str | None]:
+        n = self.dx.size + self.du.size
+        qp_auto = "DAQP" if n <= DENSE_QP_LIMIT else "PIQP"
+        solver = self._solver_choice
+        if solver == "AUTO":
+            solver = "CLARABEL" if cones else qp_auto
+        qp = self._qp_solver_choice
+        if qp == "AUTO":
+            qp = qp_auto
+        return solver, (qp if cones else None)
+
+    def _compile(self) -> None:
+        """Build the backend: compile the problem (and its QP) for the solvers; refuse what cannot work."""
+        cone_labels = self._cone_labels()
+        checks = [self._cone_check(label) for label in cone_labels]
+        self._solver, self._qp_solver = self._resolve_solvers(bool(checks))
+        self._backend_impl = make_backend(self._problem, checks, solver=self._solver, qp_solver=self._qp_solver,
+                                          solver_options=self._solver_options,
+                                          qp_solver_options=self._qp_solver_options, backend=self._backend_choice)
+        full = getattr(self._backend_impl, "full", self._backend_impl)
+        self._backend_name = "direct" if hasattr(full, "compiled") else "cvxpy"
+        self._inequality_labels = tuple(label for label, group in self._groups.items()
+                                        if all(isinstance(c, cp.constraints.Inequality) for c in group))
+
+    def add_constraint(self, label: str, rule: Callable[[Prediction], object], *, soft: float | None = None):
+        """Add a labelled group of constraints on the predicted trajectory.
+
+        Parameters
+        ----------
+        label : str
+            The group's name in :attr:`constraints`, :meth:`dual`, :meth:`active_constraints`,
+            :meth:`describe` and the simulation log.
+        rule : callable
+            ``rule(p)`` with ``p`` the :class:`Prediction` (``p.x``, ``p.u``: absolute
+            predicted states and inputs as cvxpy expressions), returning a cvxpy constraint
+            or a list of them, e.g. ``lambda p: cp.abs(p.x[1:, 6]) <= 0.1`` (roll on stages
+            1..N: the measured roll ``p.x[0]`` is not the decision's to change).
+        soft : float, optional
+            Penalty weight: soften every inequality of the group with a slack ``s >= 0``
+            and add ``soft * sum(s)`` to the objective (an exact penalty, see
+            :mod:`contractive_mpc.algorithms.extension`).
+
+        Returns
+        -------
+        tuple of cvxpy.Constraint
+            The group as added (softened if ``soft``).
+
+        Raises
+        ------
+        ProblemCompiledError
+            After the first solve (the problem and its solver data are fixed then): build a
+            new controller.
+        ConstraintError
+            When the rule does not give DCP constraints, or the problem would not be DPP.
+        SolverNotSupportedError
+            When the solver cannot take the problem with the group (a cone in a QP solver).
+        """
+        if self._solved:
+            raise ProblemCompiledError("add_constraint: the controller has solved; its problem is fixed. "
+                                       "Build a new controller and add the constraint before the first solve.")
+        if not isinstance(label, str) or not label.strip():
+            raise InvalidInputError(f"label: expected a non-empty str, got {label!r}")
+        if label in self._groups:
+            raise InvalidInputError(f"label: {label!r} is taken; labels are {list(self._groups)}")
+        group, penalty = build_group(label, rule, self.prediction, soft)
+        for con in group:
+            con.set_label(label)
+        self._user_groups[label] = (group, penalty)
+        try:
+            self._assemble()
+            self._compile()
+        except BaseException:
+            del self._user_groups[label]
+            self._assemble()
+            self._compile()
+            raise
+        return group
+
     # ------------------------------------------------------------------ per step
     def reset(self) -> None:
-        """Forget the previous optimal sequence (the next warm start is the reference input)."""
+        """Forget everything a run leaves behind: warm start, solver state, terminal weight.
+
+        A reset controller gives bit-identical results to a freshly built one.
+        """
         self._previous = None
+        self.P, self._L_P = self._P0
+        assign(self.L_P, self._L_P)
+        self._backend_impl.reset()
+
+    def precompute(self, reference_states) -> int:
+        """Compute the terminal weights a run along these reference states will need, ahead of it.
+
+        The weights are cached per equilibrium (the heading, to the degree, for the
+        quadcopter); the first run through new headings pays for them (the spiral's first
+        run is 3-5x slower per step). Call this before timing a run.
+
+        Parameters
+        ----------
+        reference_states : array_like, shape (K, nx)
+            States whose neighbourhood the predictions will visit (each and 2 degrees of
+            heading either side, for the quadcopter).
+
+        Returns
+        -------
+        int
+            Terminal weights now in the cache.
+        """
+        states = as_array("reference_states", reference_states, (None, self.model.nx))
+        for x in states:
+            for offset in (-2, -1, 0, 1, 2):
+                probe = np.array(x, dtype=float)
+                if probe.size > 8:
+                    probe[8] += np.radians(offset)
+                self._terminal_weight(probe)
+        return len(self._terminal_weight)
 
     def warm_start(self, u_ref: np.ndarray) -> np.ndarray:
         """The initial solution ``u^0`` of (16).
 
-        The previous optimal sequence shifted by one move, with the reference input
-        (hover, the paper's ``0`` in deviation) as its last move; the reference input
-        over the whole horizon at the first instant.
+        ``[u*_{k|k-1}, ..., u*_{k+N-2|k-1}, last]``: the previous optimal sequence shifted by
+        one move, then the last move, which (16) writes ``0``. Under
+        ``warm_start="paper"`` it is 0 (rotor speeds 0: the linearization then has no
+        thrust on the last stage, since the thrust column of ``B_u`` is ``2 b Omega``);
+        under ``"hover"`` it is the reference input. At the first instant there is no
+        previous sequence and the reference input takes its place (the last move is still
+        the reading's).
         """
-        if self._previous is None:
-            return u_ref.copy()
-        return np.vstack([self._previous[1:], u_ref[-1:]])
+        u0 = u_ref.copy() if self._previous is None else np.vstack([self._previous[1:], u_ref[-1:]])
+        if self.warm_start_reading == "paper":
+            u0[-1] = 0.0
+        return u0
 
     def _set_linearization(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> None:
         N, nx = self.horizon, self.model.nx
@@ -235,6 +460,10 @@ class PlainNMPC:
         assign(self.L_P_e_N, self._L_P @ (lin.x[N] - x_ref[N]))
         assign(self.du_lower, self.u_lower - lin.u)
         assign(self.du_upper, self.u_upper - lin.u)
+        assign(self.x_lin, lin.x)
+        assign(self.u_lin, lin.u)
+        assign(self.x_ref, x_ref)
+        assign(self.u_ref, u_ref)
 
     def _update_terminal(self, lin: Linearization) -> None:
         """Sec. 5.1: ``P`` is recomputed at each sampling instant (here: looked up)."""
@@ -247,43 +476,28 @@ class PlainNMPC:
         """Cost (12) of the linearization trajectory itself (``du = 0``); ``J0(k)`` at ``u^0``."""
         return quadratic_cost(lin.x - x_ref, lin.u - u_ref, self.Q, self.R, self.P)
 
+    def _cost_value(self) -> float:
+        """The cost (12) at the Variables' current values: ``|cost_residual|^2`` in numpy."""
+        N = self.horizon
+        dx, du = self.dx.value, self.du.value
+        stages = (dx[:N] + self.e_x.value) @ self._L_Q.T
+        inputs = (du + self.e_u.value) @ self._L_R.T
+        terminal = self.L_P.value @ dx[N] + self.L_P_e_N.value
+        return float(np.sum(stages * stages) + np.sum(inputs * inputs) + terminal @ terminal)
+
     def _prepare(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray, bounds: dict) -> dict:
         """Set every Parameter for one solve; return what the result needs besides ``J``.
 
-        ``bounds`` carries the right-hand sides of the contractive constraints, fixed
-        for the time instant (``J0``, ``J0_delta``); the plain problem has none.
+        ``bounds`` carries the right-hand sides of the contractive constraints (``J0``,
+        ``J0_delta``); the plain problem has none.
         """
         self._set_linearization(lin, x_ref, u_ref)
         return {}
 
     def _instant_bounds(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> dict:
-        """Bounds of the contractive constraints at this instant, from the warm start."""
+        """Bounds of the contractive constraints for a solve around ``lin``: the cost of ``du = 0``."""
         self._update_terminal(lin)
         return {"J0": self.nominal_cost(lin, x_ref, u_ref)}
-
-    def _optimize(self) -> str:
-        """Solve the problem with the current Parameter values; return cvxpy's status name."""
-        if self.backend == "direct":
-            if self._program is None:  # compiled once, after the Parameters have values
-                self._program = ClarabelProgram(self.problem, self.solver_options)
-            try:
-                status = self._program.solve()
-            except (KeyboardInterrupt, SystemExit):
-                raise
-            except BaseException as exc:  # a Rust panic arrives as a BaseException
-                return f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0][:200]
-            self._objective = self._program.value
-            return status
-        try:
-            with warnings.catch_warnings():
-                # "Solution may be inaccurate": the status says it, and _accept decides.
-                warnings.simplefilter("ignore", UserWarning)
-                # The solver is fixed per controller, so cvxpy compiles this problem for it once.
-                self.problem.solve(solver=self.solver, enforce_dpp=True, **self.solver_options)
-        except cp.SolverError as exc:
-            return f"solver_error: {exc}".splitlines()[0][:200]
-        self._objective = self.problem.value
-        return str(self.problem.status)
 
     def _bound_roots(self) -> dict[str, cp.Parameter]:
         """Constraints written as ``|r| <= sqrt(bound)``, with the Parameter holding the root.
@@ -293,24 +507,41 @@ class PlainNMPC:
         return {}
 
     def active_constraints(self) -> tuple[str, ...]:
-        """Labels of (15), (21) and U when their multiplier is positive at the last solve."""
+        """Labels of the inequality groups whose multiplier is positive at the last solve."""
         out = []
-        for label in ("(15)", "(21)", "U"):
-            if label in self.constraints:
-                dual = self.dual(label)
-                if dual is not None and float(np.max(dual)) > ACTIVE_DUAL_TOL:
-                    out.append(label)
+        for label in self._inequality_labels:
+            dual = self.dual(label)
+            if dual is not None and float(np.max(dual)) > ACTIVE_DUAL_TOL:
+                out.append(label)
         return tuple(out)
+
+    def optimize(self) -> SolveOutcome:
+        """Solve the convex problem with its Parameters as they are now.
+
+        :meth:`solve` sets every Parameter from the state and calls this; call it yourself
+        after changing a Parameter by hand (``ctrl.du_upper.value = ...``) to see what the
+        problem does. The solution is in the Variables (``ctrl.du.value``) and the dual
+        values (:meth:`dual`).
+
+        Returns
+        -------
+        SolveOutcome
+            Status, objective value, and which path settled it (``"qp"`` or ``"socp"``).
+        """
+        outcome = self._backend_impl.solve()
+        self._solved = True
+        return outcome
 
     def _solve_linearized(self, lin, x_ref, u_ref, bounds) -> tuple[str, dict]:
         """Solve the convex problem once around ``lin``; return its status and outcome."""
         extra = self._prepare(lin, x_ref, u_ref, bounds)
-        status = self._optimize()
-        if not self._accept(status):
-            return status, extra
-        extra.update(u=lin.u + self.du.value, x=lin.x + self.dx.value, J=float(self._objective),
+        outcome = self.optimize()
+        extra.update(path=outcome.path, J_bound=bounds["J0"], J_delta_bound=bounds.get("J0_delta", np.nan))
+        if not self._accept(outcome.status):
+            return outcome.status, extra
+        extra.update(u=lin.u + self.du.value, x=lin.x + self.dx.value, J=self._cost_value(),
                      active=self.active_constraints())
-        return status, extra
+        return outcome.status, extra
 
     def _accept(self, status: str) -> bool:
         """Whether the last solve gives a point to apply.
@@ -323,10 +554,10 @@ class PlainNMPC:
         in the result either way.
         """
         if status == cp.OPTIMAL:
-            return True
+            return self.du.value is not None
         if status != cp.OPTIMAL_INACCURATE or self.du.value is None:
             return False
-        for group in self.constraints.values():
+        for group in self._groups.values():
             for con in group:
                 rhs = con.args[-1].value  # J0, J0_delta, a bound or 0: the scale of the constraint
                 scale = 1.0 + (float(np.max(np.abs(rhs))) if rhs is not None else 0.0)
@@ -365,20 +596,28 @@ class PlainNMPC:
         lin = linearize_rollout(self.model, x, u0, d)  # Step 1-2
         bounds = self._instant_bounds(lin, x_ref, u_ref)
         status, out = self._solve_linearized(lin, x_ref, u_ref, bounds)  # Step 3
-        result = self._result(status, out, lin, bounds, start)
+        result = self._result(status, out, lin, bounds, start, x=x, d=d, paths=(out["path"],))
         self._previous = result.u
         return result
 
-    def _result(self, status, out, lin, bounds, start, **fields) -> SolveResult:
-        tube = {k: out[k] for k in ("tube_lower", "tube_upper", "J_delta") if k in out}
+    def _finish(self, out: dict, lin: Linearization, x: np.ndarray, d: np.ndarray) -> dict:
+        """Fields of the result computed once per instant from the applied sequence; none here."""
+        return {}
+
+    def _result(self, status, out, lin, bounds, start, *, x, d, paths=(), **fields) -> SolveResult:
+        path = "socp" if "socp" in paths else "qp"
         if "u" in out:
+            extra = {k: out[k] for k in ("J_delta", "J_bound", "J_delta_bound", "tube_lower", "tube_upper") if k in out}
+            extra.update(self._finish(out, lin, x, d))
             return SolveResult(status=status, u=out["u"], x=out["x"], J=out["J"], J0=bounds["J0"],
-                               J0_delta=bounds.get("J0_delta", np.nan), active=out["active"],
-                               solve_time=time.perf_counter() - start, **tube, **fields)
+                               J0_delta=bounds.get("J0_delta", np.nan), active=out["active"], path=path,
+                               solve_time=time.perf_counter() - start, **extra, **fields)
         # Remark 3: u^0 satisfies every constraint of the instant, so it is the fallback.
+        extra = self._finish({"u": lin.u, "x": lin.x}, lin, x, d)
         return SolveResult(status=status, u=lin.u, x=lin.x, J=bounds["J0"], J0=bounds["J0"],
                            J_delta=bounds.get("J0_delta", np.nan), J0_delta=bounds.get("J0_delta", np.nan),
-                           fallback=True, solve_time=time.perf_counter() - start, **fields)
+                           J_bound=bounds["J0"], J_delta_bound=bounds.get("J0_delta", np.nan), fallback=True,
+                           path=path, solve_time=time.perf_counter() - start, **extra, **fields)
 
     def dual(self, label: str) -> np.ndarray | float | None:
         """Multipliers of a labelled group of constraints at the last solve.
@@ -397,9 +636,7 @@ class PlainNMPC:
             and (21), written as cones ``|r| <= sqrt(bound)``, the multiplier ``mu / (2 sqrt(bound))``
             of the paper's form ``J <= bound``.
         """
-        if label not in self.constraints:
-            raise KeyError(f"label: expected one of {list(self.constraints)}, got {label!r}")
-        values = [c.dual_value for c in self.constraints[label]]
+        values = [c.dual_value for c in self._groups[label]]
         if any(v is None for v in values):
             return None
         root = self._bound_roots().get(label)
@@ -407,5 +644,29 @@ class PlainNMPC:
             return float(values[0]) / (2.0 * max(float(root.value), 1e-12))
         return np.stack([np.asarray(v, dtype=float) for v in values]) if len(values) > 1 else values[0]
 
+    # ------------------------------------------------------------------ reading the math
+    def describe(self) -> str:
+        """The problem as the paper writes it: each group with its equation and named symbols.
+
+        Returns
+        -------
+        str
+            Plain text; in a notebook the controller displays the same as Markdown with LaTeX.
+        """
+        return _describe.as_text(self)
+
+    def _repr_markdown_(self) -> str:
+        return _describe.as_markdown(self)
+
+    def _math(self) -> list[tuple[str, str, str]]:
+        """``(label, LaTeX, plain text)`` of the class's groups and symbols (see :mod:`.describe`)."""
+        return _describe.plain_groups(self)
+
     def __repr__(self) -> str:
-        return f"{type(self).__name__}(N={self.horizon}, solver={self.solver!r})"
+        return f"{type(self).__name__}(N={self.horizon}, solver={self._solver!r}, qp_solver={self._qp_solver!r})"
+
+
+__all__ = [
+    "ACTIVE_DUAL_TOL", "DENSE_QP_LIMIT", "FEASIBILITY_TOL", "MAX_HORIZON", "SCREEN_RTOL", "WARM_STARTS", "PlainNMPC",
+    "assign",
+]

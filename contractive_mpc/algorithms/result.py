@@ -29,6 +29,10 @@ class SolveResult:
     J_delta, J0_delta : float
         Worst-case cost ``J^Delta`` of (21) at the solution and at ``u^0``; NaN for
         algorithms without a tube.
+    J_bound, J_delta_bound : float
+        The right-hand sides of (15) and (21) in the solve that gave ``u``: ``J0`` and
+        ``J0_delta``, except at the later passes of Algorithm 2 with
+        ``bounds="previous_pass"``, where they are the previous pass's costs (42).
     iterations : int
         Linearize-and-solve passes made at this instant (1 unless iterated).
     solve_time : float
@@ -42,7 +46,14 @@ class SolveResult:
     iteration_steps : tuple of float
         ``||u^{*,q} - u^{*,q-1}||_inf`` of each inner iteration.
     tube_lower, tube_upper : numpy.ndarray or None, shape (N + 1, nx)
-        The outer bounding tube around ``x`` (tube algorithms only).
+        The outer bounding tube (20) of the true states under ``u`` for every admissible
+        disturbance, centred on the nonlinear prediction (tube algorithms only).
+    path : str
+        ``"qp"`` when every solve of the instant was settled by the problem without its cone
+        constraints (the QP-first screening, or a problem without cones), ``"socp"`` when a
+        cone constraint needed the cone solver.
+    iteration_paths : tuple of str
+        The path of each pass (Algorithm 2).
     """
 
     status: str
@@ -54,12 +65,16 @@ class SolveResult:
     fallback: bool = False
     J_delta: float = float("nan")
     J0_delta: float = float("nan")
+    J_bound: float = float("nan")
+    J_delta_bound: float = float("nan")
     iterations: int = 1
     active: tuple[str, ...] = ()
     iteration_costs: tuple[float, ...] = ()
     iteration_steps: tuple[float, ...] = ()
     tube_lower: np.ndarray | None = field(default=None, repr=False)
     tube_upper: np.ndarray | None = field(default=None, repr=False)
+    path: str = "qp"
+    iteration_paths: tuple[str, ...] = ()
 
     @property
     def u0(self) -> np.ndarray:

@@ -13,16 +13,25 @@ With :class:`~contractive_mpc.linearization.RemainderBound` giving
 
 bounds ``|x_i - x^r_i| <= w_i`` for every admissible disturbance: the outer tube.
 
-Decision: the tube bounds the effect of the disturbance, not of the decision
---------------------------------------------------------------------------
+Decision: the tube inside the problem bounds the disturbance, the reported tube bounds the truth
+-------------------------------------------------------------------------------------------------
 A box on the decision ``du`` would add ``|B_u| rho_u`` to every step and, through the
 state-state block of the Hessians, makes the tube useless within two steps for the
-quadcopter (a 20 rad/s box gives a roll half-width of 30 rad at ``i = 2``). The
-linearization error of the decision itself is what the inner iteration of Algorithm 2
-removes: at its fixed point ``du = 0`` and the linearization trajectory *is* the
-nominal one. So ``w`` is computed along the linearization trajectory and, inside the
-problem, centred on the candidate's LTV prediction ``x^(du)``; at ``du = 0`` this is
-exactly the tube above, and the Monte Carlo test checks it there.
+quadcopter (a 20 rad/s box gives a roll half-width of 30 rad at ``i = 2``). So inside the
+problem, for (21), ``w`` is computed along the linearization trajectory and centred on the
+candidate's LTV prediction ``x^(du)``: the linearization error of the decision itself is what
+the inner iteration of Algorithm 2 removes (at its fixed point ``du = 0``).
+
+The tube a :class:`~contractive_mpc.algorithms.result.SolveResult` reports
+(``tube_lower``, ``tube_upper``) is the outer bound of (20) for the inputs actually chosen:
+centred on the *nonlinear* prediction from ``x_k`` under the solution ``u*`` and the
+disturbance estimate, with ``w`` computed by the recursion above along the Jacobians of that
+prediction (:meth:`TubeRobustNMPC.applied_tube`). Centred on the LTV prediction instead, it
+missed the decision's own remainder: in a Monte Carlo over 400 admissible winds from 52 states
+of both maneuvers not one true trajectory lay inside (by at most 1.6e-4, pitch rate, stage 3);
+around the nonlinear prediction every one does (``tests/test_tube_containment.py``,
+docs/design.md, decision 9). The rotation states get width zero, and rightly: the wind is a
+force at the centre of gravity, so under fixed inputs it never reaches the attitude.
 
 The worst-case cost ``J^Delta`` ("maximizing R_1", footnote 4)
 --------------------------------------------------------------
@@ -52,8 +61,10 @@ import cvxpy as cp
 import numpy as np
 
 from ..discretization import DiscreteModel
-from ..linearization import Linearization, RemainderBound
+from ..errors import InvalidInputError
+from ..linearization import Linearization, RemainderBound, linearize_rollout
 from ..validation import positive_float
+from .backends import SCREEN_RTOL, ConeCheck
 from .contractive import ContractiveNMPC
 from .plain import assign
 
@@ -117,7 +128,12 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     def __init__(self, model: DiscreteModel, Q, R, *, wind_bound: float = 1.0,
                  remainder: RemainderBound | None = None, **kwargs):
+        if not isinstance(model, DiscreteModel):
+            raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
         self.wind_bound = positive_float("wind_bound", wind_bound)
+        if remainder is not None and not isinstance(remainder, RemainderBound):
+            raise InvalidInputError(f"remainder: expected a RemainderBound (or None for the envelope's), "
+                                    f"got {type(remainder).__name__}")
         self.remainder = envelope_remainder_bound(model, self.wind_bound) if remainder is None else remainder
         self._tube_cache: tuple[Linearization, np.ndarray] | None = None
         super().__init__(model, Q, R, **kwargs)
@@ -126,8 +142,8 @@ class TubeRobustNMPC(ContractiveNMPC):
         constraints = super()._extra_constraints()
         N = self.horizon
         # |L_Q w_i| for the stages and |L_P w_N| for the terminal state.
-        self.tube_weight = cp.Parameter(N + 1, nonneg=True, name="tube_weight")
-        self.sqrt_J0_delta = cp.Parameter(nonneg=True, name="sqrt_J0_delta")
+        self.tube_weight = cp.Parameter(N + 1, nonneg=True, name="tube_weight", value=np.zeros(N + 1))
+        self.sqrt_J0_delta = cp.Parameter(nonneg=True, name="sqrt_J0_delta", value=0.0)
         # |L_Q (x^_i - x_ref,i)| + |L_Q w_i| for every stage at once: one vector expression
         # keeps the DPP compilation linear in N (N separate terms took 60 s and 16 GB at N = 50).
         stages = cp.norm((self.dx[:N] + self.e_x) @ self._L_Q.T, 2, axis=1) + self.tube_weight[:N]
@@ -144,6 +160,38 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     def _bound_roots(self) -> dict[str, cp.Parameter]:
         return {**super()._bound_roots(), "(21)": self.sqrt_J0_delta}
+
+    def _worst_case_residual_value(self) -> np.ndarray:
+        """``v`` of (21) at the Variables' current values, in numpy (see the module docstring)."""
+        N = self.horizon
+        dx, du, c = self.dx.value, self.du.value, self.tube_weight.value
+        stages = np.sqrt(np.sum(((dx[:N] + self.e_x.value) @ self._L_Q.T) ** 2, axis=1)) + c[:N]
+        inputs = np.linalg.norm((du + self.e_u.value) @ self._L_R.T)
+        terminal = np.linalg.norm(self.L_P.value @ dx[N] + self.L_P_e_N.value) + c[N]
+        return np.concatenate([stages, [inputs, terminal]])
+
+    def _cone_check(self, label: str) -> ConeCheck:
+        if label != "(21)":
+            return super()._cone_check(label)
+        return ConeCheck(label, self.constraints[label],
+                         lambda: np.linalg.norm(self._worst_case_residual_value())
+                         <= float(self.sqrt_J0_delta.value) * (1.0 + SCREEN_RTOL))
+
+    def reset(self) -> None:
+        """Forget the run, the last tube included (see :meth:`PlainNMPC.reset`)."""
+        super().reset()
+        self._tube_cache = None
+
+    def _math(self) -> list[tuple[str, str, str]]:
+        return super()._math() + [
+            ("(21)", r"\mathcal J^\Delta(k) \le \mathcal J^\Delta_0(k),\quad \mathcal J^\Delta = "
+                     r"\sum_{i<N}\big(\|L_Q(x_i - x^{ref}_i)\| + \|L_Q w_i\|\big)^2 + \|L_R(u - u^{ref})\|^2"
+                     r" + \big(\|L_P(x_N - x^{ref}_N)\| + \|L_P w_N\|\big)^2 \iff \|v\|_2 \le "
+                     r"\sqrt{\mathcal J^\Delta_0(k)}",
+             "J^Delta(k) <= J0^Delta(k): the cost (12) of the worst trajectory in the outer tube of half-widths w_i "
+             "(20), bounded stage by stage by the triangle inequality; written as the cone |v| <= sqrt(J0^Delta) "
+             "with J^Delta = |v|^2: the same set, exactly"),
+        ]
 
     def tube(self, lin: Linearization) -> np.ndarray:
         """Half-widths (N + 1, nx) of the outer tube along ``lin`` (cached for the last one)."""
@@ -180,6 +228,35 @@ class TubeRobustNMPC(ContractiveNMPC):
     def _solve_linearized(self, lin, x_ref, u_ref, bounds):
         status, out = super()._solve_linearized(lin, x_ref, u_ref, bounds)
         if "x" in out:
-            out.update(J_delta=self.worst_case_cost(out["x"], out["u"], x_ref, u_ref, out["width"]),
-                       tube_lower=out["x"] - out["width"], tube_upper=out["x"] + out["width"])
+            out["J_delta"] = self.worst_case_cost(out["x"], out["u"], x_ref, u_ref, out["width"])
         return status, out
+
+    def applied_tube(self, x, u, d) -> tuple[np.ndarray, np.ndarray]:
+        """The outer tube (20) of the states under an input sequence, for every admissible wind.
+
+        Parameters
+        ----------
+        x : array_like, shape (nx,)
+            The current state ``x_k``.
+        u : array_like, shape (N, nu)
+            The inputs to be applied (the solution ``u*``).
+        d : array_like, shape (N, nd)
+            The disturbance estimate; the true wind is anywhere with ``|d_j| <= wind_bound``.
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray, shape (N + 1, nx)
+            Centred on the nonlinear prediction from ``x`` under ``u`` and ``d``, half-widths
+            from :func:`outer_tube` along its Jacobians (module docstring).
+        """
+        return self._tube_around(linearize_rollout(self.model, x, u, d))
+
+    def _tube_around(self, lin: Linearization) -> tuple[np.ndarray, np.ndarray]:
+        width = self.tube(lin)
+        return lin.x - width, lin.x + width
+
+    def _finish(self, out, lin, x, d) -> dict:
+        # The applied sequence's own prediction; at a fallback u = u^0 it is ``lin`` itself.
+        applied = lin if out["u"] is lin.u else linearize_rollout(self.model, x, out["u"], d)
+        lower, upper = self._tube_around(applied)
+        return {**super()._finish(out, lin, x, d), "tube_lower": lower, "tube_upper": upper}

@@ -101,7 +101,7 @@ import cvxpy as cp
 import numpy as np
 
 from ..algorithms.iterated import iterate
-from ..algorithms.plain import ACTIVE_DUAL_TOL, PlainNMPC, assign
+from ..algorithms.plain import PlainNMPC, assign
 from ..algorithms.result import SolveResult
 from ..discretization import DiscreteModel
 from ..errors import InvalidInputError
@@ -189,11 +189,13 @@ class CannonTubeNMPC(PlainNMPC):
     """
 
     name = "cannon"
-    needs_cone = True
 
     def __init__(self, model: DiscreteModel, Q, R, *, wind_bound: float = 1.0, remainder: RemainderBound | None = None,
                  feedback: str = "lqr", enforce_envelope: bool = False, max_iterations: int = 10,
                  tolerance: float = 0.1, tube_weight: float = 1e-6, **kwargs):
+        # The tube inclusion is a cone constraint that binds at every solve (the objective
+        # shrinks the tube onto it), so the QP-first screening would only add a QP per solve.
+        kwargs.setdefault("qp_solver", None)
         self.wind_bound = positive_float("wind_bound", wind_bound)
         if feedback not in FEEDBACKS:
             raise InvalidInputError(f"feedback: expected one of {FEEDBACKS}, got {feedback!r}")
@@ -235,18 +237,18 @@ class CannonTubeNMPC(PlainNMPC):
         self.dc = cp.Variable((N, nu), name="c")  # perturbation of the feedback law
         self.alpha = cp.Variable((N + 1, nx), nonneg=True, name="alpha")  # box half-widths of the tube
         self.beta = cp.Variable((N, nu), nonneg=True, name="beta")  # input half-widths over the tube
-        self.K_par = cp.Parameter((nu, nx), name="K")
-        self.K_abs = cp.Parameter((nu, nx), nonneg=True, name="|K|")
-        self.Phi_abs = cp.Parameter((N * nx, nx), nonneg=True, name="|A+BK|")
-        self.Bd_rho = cp.Parameter((N, nx), nonneg=True, name="|B_d| rho")
-        self.cross = cp.Parameter((N * nx, nv), nonneg=True, name="remainder cross terms")
-        self.r_dd = cp.Parameter((N, nx), nonneg=True, name="remainder of rho")
-        self.x_lin = cp.Parameter((N + 1, nx), name="x^0")  # the linearization trajectory (tube centre)
+        zeros = np.zeros
+        self.K_par = cp.Parameter((nu, nx), name="K", value=zeros((nu, nx)))
+        self.K_abs = cp.Parameter((nu, nx), nonneg=True, name="|K|", value=zeros((nu, nx)))
+        self.Phi_abs = cp.Parameter((N * nx, nx), nonneg=True, name="|A+BK|", value=zeros((N * nx, nx)))
+        self.Bd_rho = cp.Parameter((N, nx), nonneg=True, name="|B_d| rho", value=zeros((N, nx)))
+        self.cross = cp.Parameter((N * nx, nv), nonneg=True, name="remainder cross terms", value=zeros((N * nx, nv)))
+        self.r_dd = cp.Parameter((N, nx), nonneg=True, name="remainder of rho", value=zeros((N, nx)))
+        # self.x_lin, self.u_lin (PlainNMPC): the linearization trajectory, the tube's centre.
         lo, hi = self.remainder.lower, self.remainder.upper
         u_lo, u_hi = self.u_lower, self.u_upper
         if self.enforce_envelope:  # the tube's inputs stay in U and in the envelope of the bound
             u_lo, u_hi = np.maximum(u_lo, lo[nx:nv]), np.minimum(u_hi, hi[nx:nv])
-        self.u_lin = cp.Parameter((N, nu), name="u^0")
         idx = list(ENVELOPE_STATES)
         feedback = [self.du[i] == self.K_par @ self.dx[i] + self.dc[i] for i in range(N)]
         tube = [self.alpha[0] == 0]
@@ -270,11 +272,9 @@ class CannonTubeNMPC(PlainNMPC):
             constraints["envelope (tube)"] = envelope
         return constraints
 
-    def _build(self) -> None:
-        super()._build()
-        # Same constraints; the objective adds the tube-size term (the nominal J stays self.J).
-        objective = self.J + self.tube_weight_value * cp.sum(self.alpha)
-        self.problem = cp.Problem(cp.Minimize(objective), self.problem.constraints)
+    def _objective_terms(self) -> list:
+        # The tube-size term (the nominal J stays self.J): selects the tightest tube.
+        return [*super()._objective_terms(), self.tube_weight_value * cp.sum(self.alpha)]
 
     # ------------------------------------------------------------------ per step
     def _prepare(self, lin, x_ref, u_ref, bounds) -> dict:
@@ -293,18 +293,7 @@ class CannonTubeNMPC(PlainNMPC):
         cross = 0.5 * (np.einsum("jad,id->ija", Mvd, rho) + np.einsum("jda,id->ija", Mdv, rho))
         assign(self.cross, cross.reshape(N * nx, nv))
         assign(self.r_dd, 0.5 * np.einsum("jab,ia,ib->ij", Mdd, rho, rho))
-        assign(self.x_lin, lin.x)
-        assign(self.u_lin, lin.u)
         return extra
-
-    def active_constraints(self) -> tuple[str, ...]:
-        """Labels of the active inequality constraints among ``"U"``, ``"U (tube)"`` and ``"envelope (tube)"``."""
-        out = list(super().active_constraints())
-        for label in ("U (tube)", "envelope (tube)"):
-            group = self.constraints.get(label, [])
-            if any(c.dual_value is not None and np.max(c.dual_value) > ACTIVE_DUAL_TOL for c in group):
-                out.append(label)
-        return tuple(out)
 
     def _solve_linearized(self, lin, x_ref, u_ref, bounds):
         status, out = super()._solve_linearized(lin, x_ref, u_ref, bounds)
