@@ -127,6 +127,13 @@ def test_bad_step_input_raises_before_the_solver(model, climb):
         cm.PlainNMPC(model, climb.Q, climb.R, horizon=0)
 
 
+def test_a_horizon_too_long_to_compile_is_refused_before_compiling(model, climb):
+    # cvxpy's compilation of the tube problem grows as N^2 (3.7 GiB at N = 100, measured): N = 500 would need 90 GiB.
+    with pytest.raises(InvalidInputError, match=r"horizon: N = 500 needs about \d+\.\d GiB"):
+        cm.TubeRobustNMPC(model, climb.Q, climb.R, horizon=500)
+    assert cm.TubeRobustNMPC.compile_memory_mib(100) == pytest.approx(3694, rel=0.05)
+
+
 # ---------------------------------------------------------------- Algorithm 1
 def test_warm_start_is_the_shifted_sequence_ending_at_hover_eq16(model, climb):
     ctrl = make("plain", model, climb)

@@ -46,6 +46,7 @@ class ContractiveNMPC(PlainNMPC):
     """
 
     name = "contractive"
+    compile_memory_quadratic = 0.12  # 1277 MiB at N = 100 (plain.COMPILE_MEMORY_SHARE)
 
     def _extra_constraints(self) -> dict[str, list[cp.Constraint]]:
         constraints = super()._extra_constraints()

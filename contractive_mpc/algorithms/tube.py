@@ -125,6 +125,7 @@ class TubeRobustNMPC(ContractiveNMPC):
     """
 
     name = "tube"
+    compile_memory_quadratic = 0.37  # 1069 MiB at N = 50, 3694 MiB at N = 100 (plain.COMPILE_MEMORY_SHARE)
 
     def __init__(self, model: DiscreteModel, Q, R, *, wind_bound: float = 1.0,
                  remainder: RemainderBound | None = None, **kwargs):
@@ -195,40 +196,47 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     def tube(self, lin: Linearization) -> np.ndarray:
         """Half-widths (N + 1, nx) of the outer tube along ``lin`` (cached for the last one)."""
+        return self._tube_and_weights(lin)[0]
+
+    def _tube_and_weights(self, lin: Linearization) -> tuple[np.ndarray, np.ndarray]:
+        """The half-widths along ``lin`` and their weights ``|L_Q w_i|``, ``|L_P w_N|`` (cached for the last)."""
         if self._tube_cache is not None and self._tube_cache[0] is lin:
-            return self._tube_cache[1]
+            return self._tube_cache[1:]
         rho_d = self.wind_bound + np.abs(lin.d)  # the true disturbance is anywhere in [-b, b]
         width = outer_tube(lin, self.remainder, rho_d)
-        self._tube_cache = (lin, width)
-        return width
+        weights = self._tube_weights(width)
+        self._tube_cache = (lin, width, weights)
+        return width, weights
 
     def _tube_weights(self, width: np.ndarray) -> np.ndarray:
         return np.append(np.linalg.norm(width[:-1] @ self._L_Q.T, axis=1), np.linalg.norm(self._L_P @ width[-1]))
 
     def worst_case_cost(self, x, u, x_ref, u_ref, width) -> float:
         """``J^Delta`` of a trajectory ``x``, ``u`` with tube half-widths ``width`` (module docstring)."""
-        c = self._tube_weights(width)
+        return self._worst_case_cost(x, u, x_ref, u_ref, self._tube_weights(width))
+
+    def _worst_case_cost(self, x, u, x_ref, u_ref, c) -> float:
         stage = np.linalg.norm((x[:-1] - x_ref[:-1]) @ self._L_Q.T, axis=1) + c[:-1]
         terminal = np.linalg.norm(self._L_P @ (x[-1] - x_ref[-1])) + c[-1]
         return float(np.sum(stage**2) + np.sum(((u - u_ref) @ self._L_R.T) ** 2) + terminal**2)
 
     def _instant_bounds(self, lin, x_ref, u_ref) -> dict:
         bounds = super()._instant_bounds(lin, x_ref, u_ref)
-        bounds["J0_delta"] = self.worst_case_cost(lin.x, lin.u, x_ref, u_ref, self.tube(lin))
+        bounds["J0_delta"] = self._worst_case_cost(lin.x, lin.u, x_ref, u_ref, self._tube_and_weights(lin)[1])
         return bounds
 
     def _prepare(self, lin, x_ref, u_ref, bounds) -> dict:
         extra = super()._prepare(lin, x_ref, u_ref, bounds)
-        width = self.tube(lin)
-        assign(self.tube_weight, self._tube_weights(width))
+        width, weights = self._tube_and_weights(lin)
+        assign(self.tube_weight, weights)
         assign(self.sqrt_J0_delta, np.sqrt(bounds["J0_delta"]))
         extra["width"] = width
         return extra
 
     def _solve_linearized(self, lin, x_ref, u_ref, bounds):
         status, out = super()._solve_linearized(lin, x_ref, u_ref, bounds)
-        if "x" in out:
-            out["J_delta"] = self.worst_case_cost(out["x"], out["u"], x_ref, u_ref, out["width"])
+        if "x" in out:  # J^Delta = |v|^2 at the solution (the quantity (21) bounds)
+            out["J_delta"] = float(np.sum(self._worst_case_residual_value() ** 2))
         return status, out
 
     def applied_tube(self, x, u, d) -> tuple[np.ndarray, np.ndarray]:
