@@ -1,8 +1,9 @@
-"""Typed errors of the package.
+"""Typed errors and warnings of the package.
 
 Every error raised on bad input is a :class:`InvalidInputError`, which is also a
 ``ValueError``, so ``except ValueError`` keeps working for callers who do not know the
-package.
+package. Its message starts with the argument's name and says what was expected
+(:mod:`contractive_mpc.validation` states the rule).
 """
 
 
@@ -11,7 +12,14 @@ class ContractiveMPCError(Exception):
 
 
 class InvalidInputError(ContractiveMPCError, ValueError):
-    """An argument has the wrong shape, type, sign or contains NaN/inf."""
+    """An argument has the wrong type, shape, sign or range, or contains NaN/inf."""
+
+
+class ProblemTooLargeError(InvalidInputError, MemoryError):
+    """The problem an argument asks for (a horizon, a grid) would not fit in memory.
+
+    Raised before the allocation, with the estimate and the limit in the message.
+    """
 
 
 class IllPosedTerminalWeightError(ContractiveMPCError, ValueError):
@@ -24,3 +32,38 @@ class SolverNotSupportedError(ContractiveMPCError, ValueError):
 
 class NonFinitePredictionError(ContractiveMPCError, FloatingPointError):
     """The nonlinear prediction over the horizon is not finite (the model diverges)."""
+
+
+class SchedulerUnreachableError(ContractiveMPCError, ConnectionError):
+    """No Dask scheduler answered at the given address within the timeout."""
+
+
+class ComparisonInterrupted(KeyboardInterrupt):  # noqa: N818 - it is a KeyboardInterrupt, named as one
+    """A comparison or sweep was stopped (Ctrl-C); every finished case is kept.
+
+    A ``KeyboardInterrupt``, so code that does not know it still stops. Raised by
+    :func:`contractive_mpc.compare.compare` and
+    :func:`~contractive_mpc.compare.robustness_sweep` after the finished cases have been
+    written (when they have a results folder) and the workers have been stopped.
+
+    Attributes
+    ----------
+    comparison : contractive_mpc.compare.Comparison
+        The finished cases.
+    finished, total : int
+        Cases finished (this run and the resumed ones) and cases of the grid.
+    out : pathlib.Path or None
+        The results folder (``None`` when the run kept its results in memory only).
+    """
+
+    def __init__(self, message: str, *, comparison=None, finished: int = 0, total: int = 0, out=None):
+        super().__init__(message)
+        self.comparison = comparison
+        self.finished = finished
+        self.total = total
+        self.out = out
+
+
+class LostFlightWarning(RuntimeWarning):
+    """A closed-loop run was lost: it left the tube of
+    :data:`contractive_mpc.simulation.LOST_POSITION_ERROR` around its reference, or blew up."""

@@ -61,6 +61,7 @@ from matplotlib.ticker import MultipleLocator
 from . import plotting
 from .algorithms import ALGORITHMS
 from .discretization import DiscreteModel
+from .io import atomic_savez, save_figure
 from .models import Quadcopter
 from .scenarios import climb_forward_land, spiral_descent
 from .settings import fast_mode
@@ -125,7 +126,7 @@ def _save_data(out_dir: Path, name: str, data: dict[str, np.ndarray]) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     # np.savez (not _compressed): the bytes then depend on the arrays only, so a rebuilt figure
     # with unchanged data leaves the file unchanged.
-    np.savez(path, **data)
+    atomic_savez(path, compressed=False, **data)
     return path
 
 
@@ -190,7 +191,7 @@ def fig1_wind(out_dir: Path, fast: bool = False) -> list[Path]:
             f"CG, first-order Gauss-Markov gusts (correlation time {float(data['correlation_time']):g} s, our "
             f"choice), each axis mapped onto [-{bound:g}, {bound:g}] N.",
         )
-        png = plotting.save_figure(fig, out_dir / "fig1_wind.png")
+        png = save_figure(fig, out_dir / "fig1_wind.png")
     return [png, _save_data(out_dir, "fig1_wind", data)]
 
 
@@ -551,7 +552,7 @@ def fig2_climb(out_dir: Path, fast: bool = False) -> list[Path]:
         fig.suptitle("Fig. 2(a): position, climb - forward - land (Sec. 5.1)")
         plotting.add_caption(fig, f"{setting}; 1 N colored wind (Fig. 1). 3-D view as a map: east, north, "
                                   f"altitude h (footnote 5).{note}")
-        paths.append(plotting.save_figure(fig, out_dir / "fig2a_position.png"))
+        paths.append(save_figure(fig, out_dir / "fig2a_position.png"))
 
         # (b) rotor speeds
         fig, ax = plotting.new_figure()
@@ -561,7 +562,7 @@ def fig2_climb(out_dir: Path, fast: bool = False) -> list[Path]:
         _headroom(ax, 0.22)
         ax.set_title("Fig. 2(b): rotor speeds (control inputs)")
         plotting.add_caption(fig, f"{setting}; input set U: {_input_set()}.{note}")
-        paths.append(plotting.save_figure(fig, out_dir / "fig2b_rotor_speeds.png"))
+        paths.append(save_figure(fig, out_dir / "fig2b_rotor_speeds.png"))
 
         # (c) J and its bound J0
         ratio = np.median(data["J"] / data["J0"])
@@ -583,7 +584,7 @@ def fig2_climb(out_dir: Path, fast: bool = False) -> list[Path]:
         diff = float(np.max(data["rms_difference_to_N3"]))
         plotting.add_caption(fig, f"Iterated robust NMPC, same wind (seed {int(data['seed'])}); error = distance to "
                                   f"the reference position. Largest RMS difference to N = 3: {diff:.2f} m.{note}")
-        paths.append(plotting.save_figure(fig, out_dir / "fig2d_position_errors.png"))
+        paths.append(save_figure(fig, out_dir / "fig2d_position_errors.png"))
     return paths + [_save_data(out_dir, "fig2_climb", data)]
 
 
@@ -607,7 +608,7 @@ def _cost_figure(data, title: str, caption: str, path: Path) -> Path:
     _mark_touchdown(ax_r, t_td, t_end, label=False)
     ax.set_title(title)
     plotting.add_caption(fig, caption)
-    return plotting.save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def _headroom(ax, fraction: float) -> None:
@@ -797,7 +798,7 @@ def fig3_spiral(out_dir: Path, fast: bool = False) -> list[Path]:
         plotting.add_caption(fig, f"Iterated robust NMPC, N = {int(data['horizon'])}, Ts = {float(data['Ts']):g} s, "
                                   f"seed {int(data['seed'])}; arrows: body x-axis every {HEADING_ARROW_PERIOD:g} s."
                                   f"{stat}{_fast_note(data)}")
-        png = plotting.save_figure(fig, out_dir / "fig3_spiral.png")
+        png = save_figure(fig, out_dir / "fig3_spiral.png")
     return [png, _save_data(out_dir, "fig3_spiral", data)]
 
 
@@ -819,7 +820,7 @@ def fig4_spiral(out_dir: Path, fast: bool = False) -> list[Path]:
         _headroom(ax, 0.22)
         ax.set_title("Fig. 4(a): rotor speeds, spiral descent (Sec. 5.2)")
         plotting.add_caption(fig, f"{setting}; the same run as Fig. 3.{note}")
-        paths.append(plotting.save_figure(fig, out_dir / "fig4a_rotor_speeds.png"))
+        paths.append(save_figure(fig, out_dir / "fig4a_rotor_speeds.png"))
 
         after = t >= t_td - 1e-9
         spiral = (t >= float(data["heading_window"][0]) - 1e-9) & ~after
@@ -939,5 +940,5 @@ def fig5_comparison(out_dir: Path, fast: bool = False) -> list[Path]:
                f"none matches the iterated N = {N3}; N = {match} is the closest")
         plotting.add_caption(fig, f"Sec. 5.1, seed {int(data['seed'])}. Plain NMPC RMS errors [m] for N = {tried}: "
                                   f"{how}.{_fast_note(data)}")
-        png = plotting.save_figure(fig, out_dir / "fig5_comparison.png")
+        png = save_figure(fig, out_dir / "fig5_comparison.png")
     return [png, _save_data(out_dir, "fig5_comparison", data)]
