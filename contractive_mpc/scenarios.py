@@ -54,6 +54,7 @@ import numpy as np
 from .errors import InvalidInputError
 from .models.quadcopter import Quadcopter
 from .validation import as_array, positive_float, positive_int, weight_matrix
+from .validation import seed as check_seed
 
 __all__ = ["SCENARIOS", "Scenario", "climb_forward_land", "colored_wind", "spiral_descent"]
 
@@ -111,10 +112,8 @@ del _m
 
 
 def _seed(value) -> int:
-    """Check a seed for ``numpy.random.default_rng``: an integer >= 0."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise InvalidInputError(f"seed: expected an integer >= 0, got {value!r}")
-    return int(value)
+    """Check a seed for ``numpy.random.default_rng``: an integer in [0, 2**63) (logs store it as int64)."""
+    return check_seed("seed", value)
 
 
 def colored_wind(
@@ -316,7 +315,9 @@ class Scenario:
         u_ref : numpy.ndarray, shape (m, 4)
             Reference inputs: the hover speeds at every time.
         """
-        t = as_array("t", np.atleast_1d(np.asarray(t, dtype=float)), (None,))
+        if np.isscalar(t) or (isinstance(t, np.ndarray) and t.ndim == 0):
+            t = [t]
+        t = as_array("t", t, (None,))
         x_ref = np.asarray(self._reference(t), dtype=float)
         return x_ref, np.tile(self.u_ref, (t.size, 1))
 

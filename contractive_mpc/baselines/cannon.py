@@ -106,7 +106,7 @@ from ..algorithms.result import SolveResult
 from ..discretization import DiscreteModel
 from ..errors import InvalidInputError
 from ..linearization import RemainderBound, linearize
-from ..validation import positive_float, positive_int
+from ..validation import choice, flag, nonnegative_float, number, positive_float, positive_int
 
 #: Flight envelope of the error bound (quadcopter, Sec. 5.1): half-widths of velocity (m/s),
 #: roll and pitch (rad), body rates (rad/s), and the rotor-speed band as fractions of hover.
@@ -119,10 +119,9 @@ FEEDBACKS = ("lqr", "none")
 ENVELOPE_STATES = (3, 4, 5, 6, 7, 9, 10, 11)
 
 
-@lru_cache(maxsize=8)
 def maneuver_remainder_bound(model: DiscreteModel, wind_bound: float, velocity: float = 1.5, tilt: float = 0.2,
                              rate: float = 0.5, rotor_band: tuple[float, float] = (0.8, 1.2)) -> RemainderBound:
-    """Hessian bound of the quadcopter's RK4 map over a flight envelope (cached per model).
+    """Hessian bound of the quadcopter's RK4 map over a flight envelope (cached per model and arguments).
 
     Parameters
     ----------
@@ -139,10 +138,32 @@ def maneuver_remainder_bound(model: DiscreteModel, wind_bound: float, velocity: 
     -------
     RemainderBound
         Positions are unbounded for ``f`` (they do not enter it) and yaw spans a full turn.
+
+    Raises
+    ------
+    InvalidInputError
+        For a model that is not the quadcopter's, non-positive half-widths or wind bound, or
+        a rotor band that is not ``0 <= lower < upper``.
     """
+    if not isinstance(model, DiscreteModel):
+        raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
     m = model.model
     if m.nx != 12 or m.nu != 4 or not hasattr(m, "hover_speed"):
-        raise InvalidInputError("maneuver_remainder_bound: expected the quadcopter model (12 states, 4 rotors)")
+        raise InvalidInputError("model: expected the quadcopter model (12 states, 4 rotors)")
+    wind_bound = positive_float("wind_bound", wind_bound)
+    velocity, tilt, rate = (positive_float(n, v) for n, v in (("velocity", velocity), ("tilt", tilt), ("rate", rate)))
+    if isinstance(rotor_band, (str, bytes)) or not hasattr(rotor_band, "__len__") or len(rotor_band) != 2:
+        raise InvalidInputError(f"rotor_band: expected a pair (lower, upper) of fractions of hover, got {rotor_band!r}")
+    band = (number("rotor_band[0]", rotor_band[0], minimum=0.0), positive_float("rotor_band[1]", rotor_band[1]))
+    if not band[0] < band[1]:
+        raise InvalidInputError(f"rotor_band: expected lower < upper, got {rotor_band!r}")
+    return _maneuver_remainder_bound(model, wind_bound, velocity, tilt, rate, band)
+
+
+@lru_cache(maxsize=8)
+def _maneuver_remainder_bound(model: DiscreteModel, wind_bound: float, velocity: float, tilt: float, rate: float,
+                              rotor_band: tuple[float, float]) -> RemainderBound:
+    m = model.model
     half = np.array([100.0, 100.0, 100.0, velocity, velocity, velocity, tilt, tilt, math.pi, rate, rate, rate])
     hover = float(m.hover_speed)
     lower = np.concatenate([-half, np.full(4, rotor_band[0] * hover), np.full(m.nd, -wind_bound)])
@@ -194,15 +215,17 @@ class CannonTubeNMPC(PlainNMPC):
     def __init__(self, model: DiscreteModel, Q, R, *, wind_bound: float = 1.0, remainder: RemainderBound | None = None,
                  feedback: str = "lqr", enforce_envelope: bool = False, max_iterations: int = 10,
                  tolerance: float = 0.1, tube_weight: float = 1e-6, **kwargs):
+        if not isinstance(model, DiscreteModel):
+            raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
         self.wind_bound = positive_float("wind_bound", wind_bound)
-        if feedback not in FEEDBACKS:
-            raise InvalidInputError(f"feedback: expected one of {FEEDBACKS}, got {feedback!r}")
-        self.feedback = feedback
-        self.enforce_envelope = bool(enforce_envelope)
-        self.remainder = maneuver_remainder_bound(model, self.wind_bound) if remainder is None else remainder
+        self.feedback = choice("feedback", feedback, FEEDBACKS)
+        self.enforce_envelope = flag("enforce_envelope", enforce_envelope)
+        if remainder is not None and not isinstance(remainder, RemainderBound):
+            raise InvalidInputError(f"remainder: expected a RemainderBound, got {type(remainder).__name__}")
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_float("tolerance", tolerance)
-        self.tube_weight_value = float(tube_weight)
+        self.tube_weight_value = nonnegative_float("tube_weight", tube_weight)
+        self.remainder = maneuver_remainder_bound(model, self.wind_bound) if remainder is None else remainder
         self._gain_cache: dict[tuple, np.ndarray] = {}
         super().__init__(model, Q, R, **kwargs)
         self.K = self._gain(model.model.equilibrium_state())

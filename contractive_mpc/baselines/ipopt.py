@@ -36,7 +36,10 @@ the NLP cost (12) of the solution and of the warm start, both along the nonlinea
 prediction; ``iterations`` counts IPOPT iterations (Newton steps on the KKT system, not QP
 solves); ``active`` is ``("U",)`` when an input bound multiplier is positive; a solve that
 IPOPT does not report as converged (``Solve_Succeeded`` or ``Solved_To_Acceptable_Level``)
-falls back to the warm start, like the package's controllers (Remark 3).
+falls back to the warm start, like the package's controllers (Remark 3), and so does a
+solve that raises inside CasADi (status ``"solver_error: ..."``); a warm-start prediction
+that is not finite raises :class:`~contractive_mpc.errors.NonFinitePredictionError`, as the
+package's controllers do.
 """
 
 from __future__ import annotations
@@ -49,8 +52,8 @@ import numpy as np
 from ..algorithms.result import SolveResult
 from ..cost import TerminalWeights, quadratic_cost
 from ..discretization import DiscreteModel
-from ..errors import InvalidInputError
-from ..validation import as_array, positive_int, weight_matrix
+from ..errors import InvalidInputError, NonFinitePredictionError
+from ..validation import as_array, flag, mapping, positive_int, weight_matrix
 
 #: IPOPT return statuses whose iterate is used (everything else falls back to the warm start).
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -112,15 +115,20 @@ class IpoptNMPC:
         self.R = weight_matrix("R", R, nu, definite=True)
         if isinstance(terminal, str) and terminal not in ("dare", "lyapunov"):
             raise InvalidInputError(f"terminal: expected 'dare', 'lyapunov' or a matrix, got {terminal!r}")
+        options = mapping("ipopt_options", ipopt_options)
+        self.warm_start_multipliers = flag("warm_start_multipliers", warm_start_multipliers)
         self._terminal_weights = TerminalWeights(model, self.Q, self.R, terminal)
         self.P = self._terminal_weight(model.model.equilibrium_state())
         self.u_lower = np.asarray(model.model.input_lower, dtype=float)
         self.u_upper = np.asarray(model.model.input_upper, dtype=float)
-        self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **(ipopt_options or {})}
-        self.warm_start_multipliers = bool(warm_start_multipliers)
+        self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **options}
         if self.warm_start_multipliers:
             self.ipopt_options.setdefault("ipopt.warm_start_init_point", "yes")
-        self._build()
+        try:
+            self._build()
+        except RuntimeError as exc:  # CasADi refuses an option it does not know, or a value of the wrong type
+            reason = str(exc).strip().splitlines()[0].split(": ", 1)[-1][:300]  # "Unknown option: bogus"
+            raise InvalidInputError(f"ipopt_options: casadi.nlpsol refused them: {reason}") from exc
         self._previous: np.ndarray | None = None
         self._previous_lam: tuple[np.ndarray, np.ndarray] | None = None
         self.last_stats: dict = {}
@@ -213,6 +221,10 @@ class IpoptNMPC:
         d = as_array("d", d, (N, nd))
         u0 = self.warm_start(u_ref)
         x0_traj = self.model.rollout(x, u0, d)
+        if not np.all(np.isfinite(x0_traj)):
+            raise NonFinitePredictionError(
+                "the nonlinear prediction from x_k under the warm start u^0 (16) is not finite: the model "
+                f"diverges within the horizon (N = {N}); the state or the inputs are outside the model's range")
         self.P = P = self._terminal_weight(x0_traj[-1])
         J0 = quadratic_cost(x0_traj - x_ref, u0 - u_ref, self.Q, self.R, P)
         w0 = np.concatenate([u0.ravel(), x0_traj[1:].ravel()])
@@ -220,8 +232,13 @@ class IpoptNMPC:
         kwargs = {"x0": w0, "p": p, "lbx": self._lbw, "ubx": self._ubw, "lbg": 0.0, "ubg": 0.0}
         if self.warm_start_multipliers and self._previous_lam is not None:
             kwargs["lam_x0"], kwargs["lam_g0"] = self._previous_lam
-        sol = self.solver(**kwargs)
-        stats = self.solver.stats()
+        try:
+            sol = self.solver(**kwargs)
+            stats = self.solver.stats()
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as exc:  # an evaluation error inside CasADi: fall back like a failed solve (Remark 3)
+            sol, stats = None, {"return_status": f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0][:200]}
         self.last_stats = dict(stats)
         status = str(stats.get("return_status", "unknown"))
         iterations = int(stats.get("iter_count", 0))

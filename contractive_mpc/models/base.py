@@ -16,6 +16,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from ..errors import NonFinitePredictionError
 from ..validation import as_array
 
 
@@ -76,8 +77,27 @@ class Model(ABC):
         heading) returns the member closest to ``x``; the default is the single
         :meth:`equilibrium_state`. Controllers cache one terminal weight per returned
         state, so a subclass should return a few distinct (e.g. rounded) values.
+
+        Raises
+        ------
+        InvalidInputError
+            If ``x`` is not an (nx,) array of real numbers.
+        NonFinitePredictionError
+            If ``x`` contains NaN or inf (a prediction that diverged).
         """
+        self._check_state_for_equilibrium(x)
         return self.equilibrium_state()
+
+    def _check_state_for_equilibrium(self, x) -> np.ndarray:
+        """``x`` as an (nx,) float array; NonFinitePredictionError when it is NaN/inf, InvalidInputError else."""
+        try:
+            arr = np.asarray(x)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is not None and arr.dtype.kind in "iuf" and arr.shape == (self.nx,) and not np.all(np.isfinite(arr)):
+            raise NonFinitePredictionError("x: the state is not finite (NaN or inf): the prediction diverged, "
+                                           "no equilibrium stands for it")
+        return as_array("x", x, (self.nx,))
 
     @property
     @abstractmethod

@@ -9,11 +9,13 @@ the interface any plant a student writes would implement.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import casadi as ca
 import numpy as np
 
+from ..errors import InvalidInputError
+from ..validation import nonnegative_float, positive_float
 from .base import Model
 
 
@@ -26,6 +28,12 @@ class PendulumParameters:
     mass: float = 1.0  # bob mass, kg
     damping: float = 0.1  # viscous friction at the pivot, N m s/rad
     torque_limit: float = 5.0  # |tau| bound, the set U, N m
+
+    def __post_init__(self):
+        # Physical magnitudes: positive finite reals; the damping may be 0 (no friction).
+        for f in fields(self):
+            check = nonnegative_float if f.name == "damping" else positive_float
+            object.__setattr__(self, f.name, check(f.name, getattr(self, f.name)))
 
 
 class Pendulum(Model):
@@ -43,6 +51,8 @@ class Pendulum(Model):
     state_units = ("rad", "rad/s")
 
     def __init__(self, params: PendulumParameters | None = None):
+        if params is not None and not isinstance(params, PendulumParameters):
+            raise InvalidInputError(f"params: expected PendulumParameters, got {type(params).__name__}")
         self.params = PendulumParameters() if params is None else params
 
     def dynamics(self, x, u, d):

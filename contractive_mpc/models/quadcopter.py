@@ -23,14 +23,19 @@ The gyroscopic terms of the ``p`` and ``q`` rows, which need only rotor *speeds*
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..validation import nonnegative_float, number, positive_float
 from .base import Model
+
+# Parameters that must be > 0 (the others may be 0): gravity and mass set the hover thrust, the
+# thrust coefficient turns it into a rotor speed, inertias and arm make the attitude controllable.
+_POSITIVE_PARAMETERS = ("g", "m", "Ix", "Iy", "Iz", "b", "arm")
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,14 @@ class QuadcopterParameters:
     Jr: float = 104e-6  # rotational inertia of one propeller, N m s^2
     eps: float = 1.1e-6  # yaw drag factor, N m s^2
 
+    def __post_init__(self):
+        # Physical magnitudes: finite real numbers, > 0 where hover and control need them (a negative
+        # mass would only fail later, as a math domain error in the hover speed), >= 0 for the
+        # friction, drag and inertia terms that may be switched off.
+        for f in fields(self):
+            check = positive_float if f.name in _POSITIVE_PARAMETERS else nonnegative_float
+            object.__setattr__(self, f.name, check(f.name, getattr(self, f.name)))
+
     @property
     def hover_speed(self) -> float:
         """Rotor speed that balances gravity, ``sqrt(m g / (4 b))`` (rad/s)."""
@@ -84,8 +97,14 @@ class Quadcopter(Model):
     state_units = ("m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
 
     def __init__(self, params: QuadcopterParameters | None = None, input_range: tuple[float, float] = (0.0, 1.6)):
+        if params is not None and not isinstance(params, QuadcopterParameters):
+            raise InvalidInputError(f"params: expected QuadcopterParameters, got {type(params).__name__}")
         self.params = QuadcopterParameters() if params is None else params
-        lo, hi = (float(v) for v in input_range)
+        if isinstance(input_range, (str, bytes)) or not hasattr(input_range, "__len__") or len(input_range) != 2:
+            raise InvalidInputError(f"input_range: expected a pair (lower, upper) of fractions of hover, "
+                                    f"got {input_range!r}")
+        lo = number("input_range[0]", input_range[0])
+        hi = number("input_range[1]", input_range[1])
         if not 0.0 <= lo < 1.0 < hi:
             raise InvalidInputError(
                 f"input_range: expected 0 <= lower < 1 < upper (fractions of hover), got {input_range!r}")
@@ -107,7 +126,15 @@ class Quadcopter(Model):
         ``f``), and a terminal weight computed at heading 0 penalises body velocities
         against positions in the wrong directions once the vehicle has turned: at 180
         degrees it rewards flying away. Sec. 5.2 turns the vehicle a full circle.
+
+        Raises
+        ------
+        InvalidInputError
+            If ``x`` is not a (12,) array of real numbers.
+        NonFinitePredictionError
+            If ``x`` is NaN or inf (a prediction that diverged, e.g. under huge angular rates).
         """
+        x = self._check_state_for_equilibrium(x)
         heading = math.radians((round(math.degrees(float(x[8]))) + 180) % 360 - 180)
         out = np.zeros(12)
         out[8] = heading
