@@ -15,6 +15,10 @@ Commands
 
 Each command is registered by a ``_add_<name>(sub)`` function in :data:`_COMMANDS`; its
 handler (``args.func``) returns the exit status.
+
+Exit statuses: 0 success; 1 a figure failed; 2 bad arguments (argparse's usage errors, and
+every :class:`~contractive_mpc.errors.ContractiveMPCError` a command raises, printed as
+``<command>: error: <message>`` without a traceback); 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -45,6 +49,15 @@ def _add_figures(sub) -> None:
     p.set_defaults(func=_cmd_figures, parser=p)
 
 
+def _check_out_folder(parser, out: Path) -> None:
+    """Refuse an output folder that is a file or lies under one, before any work."""
+    for part in (out, *out.parents):
+        if part.exists():
+            if not part.is_dir():
+                parser.error(f"--out: {part} is a file, expected a folder")
+            break
+
+
 def _cmd_figures(args) -> int:
     from tqdm.auto import tqdm
 
@@ -58,6 +71,7 @@ def _cmd_figures(args) -> int:
     unknown = [n for n in names if n not in FIGURES]
     if unknown:
         args.parser.error(f"unknown figure(s): {', '.join(unknown)}; known: {', '.join(FIGURES)}")
+    _check_out_folder(args.parser, args.out)
 
     failed: dict[str, str] = {}
     start = time.perf_counter()
@@ -115,12 +129,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line and return its exit status."""
+    """Run the command line and return its exit status (module docstring: 0, 1, 2 or 130)."""
     import matplotlib
 
+    from .errors import ContractiveMPCError
+
     matplotlib.use("Agg")  # a command line never needs a window
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    args.argv = argv  # for messages that repeat the command (compare: how to resume)
+    try:
+        return int(args.func(args))
+    except ContractiveMPCError as exc:  # bad input found by the package: a message, not a traceback
+        print(f"{args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"\n{args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

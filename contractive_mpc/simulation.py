@@ -17,21 +17,40 @@ has one row more than the others, ``x[0] = x0`` and ``x[k + 1] = F(x[k], u[k], w
 
 A run that fails part-way (the controller raises, the plant blows up to NaN) keeps the
 steps already logged: see the ``raise_errors`` argument of :func:`simulate`.
+
+Lost flights
+------------
+A run is *lost* from the first instant at which its position error (the distance to the
+reference position, :attr:`SimulationResult.position_error`) exceeds
+:data:`LOST_POSITION_ERROR`, 1.5 m, or when its state blew up to NaN/inf. The bound is four
+times the largest error of the paper's 1 N flights (0.40 m, plain and iterated NMPC at N = 3,
+three seeds of both maneuvers) and three radii of the 0.5 m landing pad of the comparison's
+success criterion; at 4 N most flights pass it (measured: 2.2-5.9 m) while every step still
+reports ``optimal``. A lost run is a flag, not an error: :func:`simulate` returns it whole
+and emits a :class:`~contractive_mpc.errors.LostFlightWarning`;
+:meth:`SimulationResult.summary` and the comparison count it.
 """
 
 from __future__ import annotations
 
+import os
 import warnings
+import zipfile
 from collections import Counter
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InvalidInputError
-from .validation import as_array, positive_int
+from .errors import InvalidInputError, LostFlightWarning
+from .io import atomic_savez
+from .validation import as_array, flag, positive_float, positive_int
+from .validation import seed as check_seed
 
-__all__ = ["WIND_ESTIMATES", "SimulationResult", "simulate"]
+__all__ = ["LOST_POSITION_ERROR", "WIND_ESTIMATES", "SimulationResult", "simulate"]
+
+#: Position error (m) beyond which a flight counts as lost (module docstring, "Lost flights").
+LOST_POSITION_ERROR = 1.5
 
 #: Accepted values of the ``wind_estimate`` argument of :func:`simulate`.
 WIND_ESTIMATES = ("previous", "none", "perfect")
@@ -145,6 +164,25 @@ class SimulationResult:
         return dict(sorted(Counter(str(s) for s in self.status[self.fallback]).items()))
 
     @property
+    def lost_step(self) -> int | None:
+        """First instant ``k`` at which the flight was lost, or ``None`` (module docstring, "Lost flights").
+
+        The first ``k`` with ``position_error[k] > LOST_POSITION_ERROR``; ``K`` when no logged
+        instant exceeds it but the final state ``x[K]`` is NaN or inf (the run blew up).
+        """
+        beyond = np.flatnonzero(self.position_error > LOST_POSITION_ERROR)
+        if beyond.size:
+            return int(beyond[0])
+        if not np.all(np.isfinite(self.x[-1])):
+            return self.n_steps
+        return None
+
+    @property
+    def lost(self) -> bool:
+        """True when the flight was lost (:attr:`lost_step` is not None)."""
+        return self.lost_step is not None
+
+    @property
     def position_error(self) -> np.ndarray:
         """Tracking error of the position, shape (K,).
 
@@ -168,10 +206,13 @@ class SimulationResult:
             ``solve_time_p95`` and ``solve_time_max`` in seconds; ``mean_iterations``;
             ``active_15_count`` and ``active_21_count``, the number of steps at which a
             constraint whose label contains ``"(15)"`` (contraction) or ``"(21)"``
-            (worst-case contraction) was active. Statistics of an empty log are NaN.
+            (worst-case contraction) was active; ``lost`` (0 or 1, see :attr:`lost_step`) and
+            ``lost_time``, the time in s at which it was lost (NaN if it was not).
+            Statistics of an empty log are NaN.
         """
         K = self.n_steps
         err = self.position_error
+        lost_step = self.lost_step
 
         def stat(fn, values) -> float:
             return float(fn(values)) if K else float("nan")
@@ -187,22 +228,34 @@ class SimulationResult:
             "mean_iterations": stat(np.mean, self.iterations),
             "active_15_count": int(sum("(15)" in a for a in self.active)),
             "active_21_count": int(sum("(21)" in a for a in self.active)),
+            "lost": int(lost_step is not None),
+            "lost_time": float("nan") if lost_step is None else lost_step * float(self.Ts),
         }
 
     # ------------------------------------------------------------------ persistence
     def save(self, path) -> Path:
-        """Write the log to a compressed ``.npz`` file (no pickled objects).
+        """Write the log to a compressed ``.npz`` file (no pickled objects), atomically.
+
+        The file is written next to its target and moved onto it (:mod:`contractive_mpc.io`):
+        a reader never sees a half-written log.
 
         Parameters
         ----------
         path : str or os.PathLike
-            Target file; ``".npz"`` is appended when missing.
+            Target file; ``".npz"`` is appended when missing. Its folder must exist.
 
         Returns
         -------
         pathlib.Path
             The file written.
+
+        Raises
+        ------
+        InvalidInputError
+            If ``path`` is not a path, or the file cannot be written there.
         """
+        if not isinstance(path, (str, os.PathLike)):
+            raise InvalidInputError(f"path: expected a file name (str or os.PathLike), got {type(path).__name__}")
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
@@ -218,8 +271,11 @@ class SimulationResult:
         data["horizon"] = np.array(int(self.horizon))
         data["Ts"] = np.array(float(self.Ts))
         if self.seed is not None:
-            data["seed"] = np.array(int(self.seed))
-        np.savez_compressed(path, **data)
+            data["seed"] = np.array(check_seed("seed", self.seed), dtype=np.int64)
+        try:
+            atomic_savez(path, **data)
+        except OSError as exc:
+            raise InvalidInputError(f"path: cannot write {path}: {exc.strerror or exc}") from exc
         return path
 
     @classmethod
@@ -237,13 +293,25 @@ class SimulationResult:
 
         Raises
         ------
+        FileNotFoundError
+            If there is no such file.
         InvalidInputError
-            If the file lacks a field of the log.
+            If ``path`` is not a path, or the file is not a log written by :meth:`save`.
         """
+        if not isinstance(path, (str, os.PathLike)):
+            raise InvalidInputError(f"path: expected a file name (str or os.PathLike), got {type(path).__name__}")
         path = Path(path)
         if not path.exists() and path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
-        with np.load(path, allow_pickle=False) as npz:
+        try:
+            npz = np.load(path, allow_pickle=False)
+        except FileNotFoundError:
+            raise
+        except (OSError, ValueError, zipfile.BadZipFile) as exc:
+            raise InvalidInputError(f"path: {path} is not a SimulationResult file ({exc})") from exc
+        if not isinstance(npz, np.lib.npyio.NpzFile):
+            raise InvalidInputError(f"path: {path} is not a SimulationResult file (a single array, not an .npz)")
+        with npz:
             missing = [n for n in (*_ARRAY_FIELDS, *_STR_META, "horizon", "Ts") if n not in npz.files]
             if missing:
                 raise InvalidInputError(f"{path}: not a SimulationResult file, missing {', '.join(missing)}")
@@ -395,13 +463,16 @@ def simulate(
     Returns
     -------
     SimulationResult
-        The log, ``K = n_steps`` steps when the run completed.
+        The log, ``K = n_steps`` steps when the run completed. A lost flight (module
+        docstring, "Lost flights") is returned whole, with a
+        :class:`~contractive_mpc.errors.LostFlightWarning`.
 
     Raises
     ------
     InvalidInputError
         Before the first step, when the arguments are inconsistent: unknown
-        ``wind_estimate``, a controller that lacks the protocol, a scenario whose ``Ts``
+        ``wind_estimate``, flags that are not bools, a controller or a scenario that lacks
+        its protocol, a scenario seed a log cannot store (outside ``[0, 2**63)``), a scenario whose ``Ts``
         differs from the plant's or the controller model's, wrong shapes of ``x0`` or
         ``wind``, or ``n_steps`` beyond the scenario. During the run only when
         ``raise_errors`` is True.
@@ -411,16 +482,24 @@ def simulate(
     The first state of the log is ``x0``; a state that became NaN is kept in the log
     (``x[K]``) so that the blow-up can be inspected.
     """
-    if wind_estimate not in WIND_ESTIMATES:
+    if not isinstance(wind_estimate, str) or wind_estimate not in WIND_ESTIMATES:
         raise InvalidInputError(f"wind_estimate: expected one of {WIND_ESTIMATES}, got {wind_estimate!r}")
+    progress = flag("progress", progress)
+    raise_errors = flag("raise_errors", raise_errors)
     for attr in ("model", "horizon", "solve", "reset"):
         if not hasattr(controller, attr):
             raise InvalidInputError(f"controller: expected a Controller with '{attr}', got {type(controller).__name__}")
+    for attr in ("Ts", "x0", "wind", "n_steps", "reference"):
+        if not hasattr(scenario, attr):
+            raise InvalidInputError(f"scenario: expected a Scenario (Ts, x0, wind, n_steps and reference(t)), "
+                                    f"got {type(scenario).__name__} without '{attr}'")
+    if not callable(scenario.reference):
+        raise InvalidInputError("scenario.reference: expected a method reference(t) -> (x_ref, u_ref)")
     plant = controller.model if plant is None else plant
     for attr in ("step", "Ts", "nx", "nu", "nd"):
         if not hasattr(plant, attr):
             raise InvalidInputError(f"plant: expected a DiscreteModel with '{attr}', got {type(plant).__name__}")
-    Ts = float(scenario.Ts)
+    Ts = positive_float("scenario.Ts", scenario.Ts)
     for who, model in (("plant", plant), ("controller.model", controller.model)):
         if not np.isclose(Ts, float(model.Ts), rtol=1e-9, atol=0.0):
             raise InvalidInputError(f"scenario.Ts = {Ts} s differs from {who}.Ts = {model.Ts} s")
@@ -428,17 +507,18 @@ def simulate(
     nx, nu, nd = plant.nx, plant.nu, plant.nd
     x0 = as_array("scenario.x0", scenario.x0, (nx,))
     wind = as_array("scenario.wind", scenario.wind, (None, nd))
-    available = min(int(scenario.n_steps), wind.shape[0])
+    available = min(positive_int("scenario.n_steps", scenario.n_steps), wind.shape[0])
     K = available if n_steps is None else positive_int("n_steps", n_steps)
     if K > available:
         raise InvalidInputError(f"n_steps: the scenario has {available} steps, got {K}")
+    seed = getattr(scenario, "seed", None)
 
     name = str(getattr(controller, "name", type(controller).__name__))
     meta = {
         "controller": name,
         "horizon": N,
         "scenario": str(getattr(scenario, "name", type(scenario).__name__)),
-        "seed": None if getattr(scenario, "seed", None) is None else int(scenario.seed),
+        "seed": None if seed is None else check_seed("scenario.seed", seed),
         "Ts": float(plant.Ts),
         "wind_estimate": wind_estimate,
     }
@@ -498,8 +578,22 @@ def simulate(
                 pass
             raise
         warnings.warn(f"simulation of {name} stopped early: {partial.error}", RuntimeWarning, stacklevel=2)
+        _warn_if_lost(partial)
         return partial
     finally:
         if progress:
             steps.close()
-    return log.result(**meta)
+    result = log.result(**meta)
+    _warn_if_lost(result)
+    return result
+
+
+def _warn_if_lost(result: SimulationResult) -> None:
+    k = result.lost_step
+    if k is None:
+        return
+    err = result.position_error
+    what = (f"position error {err[k]:.2f} m > LOST_POSITION_ERROR = {LOST_POSITION_ERROR:g} m" if k < err.size
+            else "the state blew up to NaN or inf")
+    warnings.warn(LostFlightWarning(f"{result.controller} (N = {result.horizon}) on {result.scenario}: flight lost at "
+                                    f"t = {k * result.Ts:g} s: {what}"), stacklevel=3)
