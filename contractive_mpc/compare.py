@@ -1107,6 +1107,8 @@ def _run_grid(cases: list[Case], engine: _Engine, store: ResultStore | None, *, 
                                     out=None if store is None else store.folder) from exc
     finally:
         bar.close()
+    if store is not None:
+        store.write_tables(list(store.rows.values()))
     return Comparison(rows, runs)  # type: ignore[arg-type]
 
 

@@ -26,7 +26,7 @@ class IllPosedTerminalWeightError(ContractiveMPCError, ValueError):
     """The Lyapunov equation (13) has no symmetric positive definite solution."""
 
 
-class SolverNotSupportedError(ContractiveMPCError, ValueError):
+class SolverNotSupportedError(InvalidInputError):
     """The requested solver cannot take the problem class (for example OSQP and an SOCP)."""
 
 
