@@ -17,8 +17,8 @@ Each command is registered by a ``_add_<name>(sub)`` function in :data:`_COMMAND
 handler (``args.func``) returns the exit status.
 
 Exit statuses: 0 success; 1 a figure failed; 2 bad arguments (argparse's usage errors, and
-every :class:`~contractive_mpc.errors.ContractiveMPCError` a command raises, printed as
-``<command>: error: <message>`` without a traceback); 130 interrupted (Ctrl-C).
+every :class:`~contractive_mpc.errors.ContractiveMPCError` or ``OSError`` a command raises,
+printed as ``<command>: error: <message>`` without a traceback); 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -141,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except ContractiveMPCError as exc:  # bad input found by the package: a message, not a traceback
+        print(f"{args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path that cannot be read or written (it names the file)
         print(f"{args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
