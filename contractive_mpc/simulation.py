@@ -26,7 +26,8 @@ reference position, :attr:`SimulationResult.position_error`) exceeds
 times the largest error of the paper's 1 N flights (0.40 m, plain and iterated NMPC at N = 3,
 three seeds of both maneuvers) and three radii of the 0.5 m landing pad of the comparison's
 success criterion; at 4 N most flights pass it (measured: 2.2-5.9 m) while every step still
-reports ``optimal``. A lost run is a flag, not an error: :func:`simulate` returns it whole
+reports ``optimal``. (For plants with fewer than three states, the pendulum, only a blow-up
+counts.) A lost run is a flag, not an error: :func:`simulate` returns it whole
 and emits a :class:`~contractive_mpc.errors.LostFlightWarning`;
 :meth:`SimulationResult.summary` and the comparison count it.
 """
@@ -168,11 +169,15 @@ class SimulationResult:
         """First instant ``k`` at which the flight was lost, or ``None`` (module docstring, "Lost flights").
 
         The first ``k`` with ``position_error[k] > LOST_POSITION_ERROR``; ``K`` when no logged
-        instant exceeds it but the final state ``x[K]`` is NaN or inf (the run blew up).
+        instant exceeds it but the final state ``x[K]`` is NaN or inf (the run blew up). The
+        distance applies to plants whose first three states are a position (``nx >= 3``, the
+        quadcopter); a smaller plant (the pendulum, whose "position error" mixes an angle and
+        a rate) is lost only when it blows up.
         """
-        beyond = np.flatnonzero(self.position_error > LOST_POSITION_ERROR)
-        if beyond.size:
-            return int(beyond[0])
+        if self.x.shape[1] >= 3:
+            beyond = np.flatnonzero(self.position_error > LOST_POSITION_ERROR)
+            if beyond.size:
+                return int(beyond[0])
         if not np.all(np.isfinite(self.x[-1])):
             return self.n_steps
         return None
@@ -206,13 +211,11 @@ class SimulationResult:
             ``solve_time_p95`` and ``solve_time_max`` in seconds; ``mean_iterations``;
             ``active_15_count`` and ``active_21_count``, the number of steps at which a
             constraint whose label contains ``"(15)"`` (contraction) or ``"(21)"``
-            (worst-case contraction) was active; ``lost`` (0 or 1, see :attr:`lost_step`) and
-            ``lost_time``, the time in s at which it was lost (NaN if it was not).
-            Statistics of an empty log are NaN.
+            (worst-case contraction) was active; ``lost``, 1 when the flight was lost and 0
+            otherwise (:attr:`lost_step` says when). Statistics of an empty log are NaN.
         """
         K = self.n_steps
         err = self.position_error
-        lost_step = self.lost_step
 
         def stat(fn, values) -> float:
             return float(fn(values)) if K else float("nan")
@@ -228,8 +231,7 @@ class SimulationResult:
             "mean_iterations": stat(np.mean, self.iterations),
             "active_15_count": int(sum("(15)" in a for a in self.active)),
             "active_21_count": int(sum("(21)" in a for a in self.active)),
-            "lost": int(lost_step is not None),
-            "lost_time": float("nan") if lost_step is None else lost_step * float(self.Ts),
+            "lost": int(self.lost),
         }
 
     # ------------------------------------------------------------------ persistence

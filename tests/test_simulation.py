@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -317,3 +319,105 @@ def test_empty_summary_is_nan(model):
 def test_progress_bar_runs(model, capsys):
     res = simulate(FeedbackController(model), PendulumRegulation(duration=0.3), progress=True)
     assert res.n_steps == 3
+
+
+# ---------------------------------------------------------------- lost flights
+class Quad3:
+    """A 3-state stand-in plant (a point mass drifting at constant velocity): it has a position."""
+
+    Ts, nx, nu, nd = TS, 3, 1, 1
+
+    def step(self, x, u, d=None):
+        return x + np.array([0.5, 0.0, 0.0])  # 5 m/s north, whatever the input
+
+
+class Hold3:
+    name, horizon = "hold", 2
+
+    def __init__(self):
+        self.model = Quad3()
+
+    def reset(self):
+        pass
+
+    def solve(self, x, x_ref, u_ref, d):
+        return SolveResult(status="optimal", u=np.zeros((2, 1)), x=np.zeros((3, 3)), J=0.0, J0=0.0, solve_time=0.0)
+
+
+@dataclass(frozen=True)
+class Still3:
+    """Reference at rest at the origin, 1 s long."""
+
+    name: str = "still"
+    Ts: float = TS
+    n_steps: int = 10
+    x0: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    seed: int | None = None
+
+    @property
+    def wind(self):
+        return np.zeros((self.n_steps, 1))
+
+    def reference(self, t):
+        t = np.atleast_1d(t)
+        return np.zeros((t.size, 3)), np.zeros((t.size, 1))
+
+
+def test_a_flight_beyond_the_lost_bound_is_flagged_warned_and_counted():
+    from contractive_mpc.errors import LostFlightWarning
+    from contractive_mpc.simulation import LOST_POSITION_ERROR
+
+    with pytest.warns(LostFlightWarning, match=r"hold \(N = 2\) on still: flight lost at t = 0.4 s: position error "
+                                               r"2.00 m > LOST_POSITION_ERROR = 1.5 m"):
+        res = simulate(Hold3(), Still3())
+    assert res.completed and res.n_steps == 10  # a flag, not an error: the run is whole
+    k = res.lost_step
+    assert k == 4 and res.position_error[k] > LOST_POSITION_ERROR >= res.position_error[k - 1]
+    assert res.lost and res.summary()["lost"] == 1
+    assert SimulationResult.load(res.save(Path(tempfile.mkdtemp()) / "lost.npz")).lost_step == 4  # from the log
+
+
+def test_a_flight_within_the_bound_is_not_lost_and_a_blow_up_is():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no LostFlightWarning
+        res = simulate(Hold3(), Still3(n_steps=3))
+    assert res.lost_step is None and not res.lost and res.summary()["lost"] == 0
+
+    model = DiscreteModel(Pendulum(), Ts=TS)
+    with pytest.warns(RuntimeWarning) as record:
+        res = simulate(FeedbackController(model), PendulumRegulation(), plant=BlowUpPlant(model, at=2))
+    assert res.lost_step == res.n_steps == 3  # x[3] is NaN
+    assert any("the state blew up to NaN or inf" in str(w.message) for w in record)
+
+
+def test_a_pendulum_swinging_fast_is_not_a_lost_flight(model):
+    """The pendulum's 'position error' mixes its angle and rate: only a blow-up makes it lost."""
+    res = simulate(FeedbackController(model, gain=(0.0, 0.0)), PendulumRegulation(x0=np.array([3.0, 0.0])))
+    assert res.position_error.max() > 1.5 and not res.lost
+
+
+# ---------------------------------------------------------------- the log on disk
+def test_save_is_atomic_a_failed_write_leaves_the_previous_log(model, tmp_path, monkeypatch):
+    first = simulate(FeedbackController(model), PendulumRegulation(duration=0.5))
+    path = first.save(tmp_path / "run.npz")
+    second = simulate(FeedbackController(model), PendulumRegulation(duration=1.0))
+
+    def crash(fh, **arrays):
+        fh.write(b"PK\x03\x04 half a zip")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(np, "savez_compressed", crash)
+    with pytest.raises(InvalidInputError, match=r"^path: cannot write .*No space left on device"):
+        second.save(path)
+    monkeypatch.undo()
+    assert SimulationResult.load(path) == first  # the previous log, whole
+    assert [p.name for p in tmp_path.iterdir()] == ["run.npz"]  # no temporary file left
+
+
+def test_a_seed_a_log_cannot_store_is_refused_before_the_first_step(model):
+    ctrl = FeedbackController(model)
+    with pytest.raises(InvalidInputError, match=r"^scenario.seed: expected an integer in \[0, 2\*\*63\)"):
+        simulate(ctrl, PendulumRegulation(seed=2**70))
+    assert ctrl.calls == [] and ctrl.resets == 0
+    res = simulate(FeedbackController(model), PendulumRegulation(seed=2**63 - 1, duration=0.2))
+    assert SimulationResult.load(res.save(Path(tempfile.mkdtemp()) / "big")).seed == 2**63 - 1

@@ -14,7 +14,20 @@ from contractive_mpc.discretization import DiscreteModel
 from contractive_mpc.errors import ContractiveMPCError, InvalidInputError
 from contractive_mpc.linearization import RemainderBound, linearize, linearize_rollout
 from contractive_mpc.models import Quadcopter
-from contractive_mpc.validation import as_array, positive_float, positive_int, weight_matrix
+from contractive_mpc.validation import (
+    MAX_SEED,
+    as_array,
+    choice,
+    flag,
+    integer,
+    integers,
+    mapping,
+    numbers_list,
+    positive_float,
+    positive_int,
+    seed,
+    weight_matrix,
+)
 
 NX, NU, ND = 12, 4, 3
 Q23 = np.diag([10.0, 1, 100, 10, 0, 10, 0, 10, 0, 10, 0, 10])
@@ -355,3 +368,80 @@ def test_quadcopter_refuses_an_input_range_that_excludes_hover_with_invalid_inpu
 def test_quadcopter_refuses_an_input_range_that_excludes_hover():
     with pytest.raises(ValueError, match="^input_range: expected"):
         Quadcopter(input_range=(1.2, 1.5))
+
+
+# --- the rule: no silent coercion (contractive_mpc.validation module docstring) ---------------
+
+
+@pytest.mark.parametrize("value", ["0.1", True, np.bool_(True), 1 + 0j, None, [0.1], np.array([0.1]), 10**400])
+def test_a_number_is_a_real_number_not_something_that_converts_to_one(value):
+    with pytest.raises(InvalidInputError, match=r"^Ts: expected a positive finite number, got "):
+        positive_float("Ts", value)
+
+
+@pytest.mark.parametrize("value, expected", [(0.1, 0.1), (3, 3.0), (np.float32(0.5), 0.5), (np.int64(2), 2.0),
+                                             (np.array(0.25), 0.25)])
+def test_real_numbers_of_any_numeric_type_are_accepted_as_floats(value, expected):
+    out = positive_float("Ts", value)
+    assert out == expected and type(out) is float
+
+
+@pytest.mark.parametrize("value", [2.7, 3.0, "3", np.float64(3.0), np.array([3])])
+def test_an_integer_is_never_truncated_or_parsed(value):
+    with pytest.raises(InvalidInputError, match=r"^n: expected an integer"):
+        integer("n", value)
+
+
+def test_integer_bounds_and_numpy_integers():
+    assert integer("n", np.int32(5), minimum=1, maximum=5) == 5 and integer("n", np.array(2)) == 2
+    with pytest.raises(InvalidInputError, match=r"^n: expected an integer in \[1, 5\], got 6"):
+        integer("n", 6, minimum=1, maximum=5)
+
+
+@pytest.mark.parametrize("value", [-1, 2**63, 2**70, 1.0, "0", True])
+def test_a_seed_is_an_integer_an_int64_log_can_store(value):
+    with pytest.raises(InvalidInputError, match=r"^seed: expected an integer in \[0, 2\*\*63\)"):
+        seed("seed", value)
+    assert seed("seed", 2**63 - 1) == MAX_SEED - 1 and seed("seed", np.uint64(7)) == 7
+
+
+@pytest.mark.parametrize("value", ["no", 1, 0, None, "True"])
+def test_a_flag_is_true_or_false(value):
+    with pytest.raises(InvalidInputError, match=r"^progress: expected True or False"):
+        flag("progress", value)
+    assert flag("progress", np.bool_(False)) is False
+
+
+def test_choice_and_mapping_are_exact():
+    assert choice("mode", "a", ("a", "b")) == "a"
+    for bad in ("A", " a", 1):
+        with pytest.raises(InvalidInputError, match=r"^mode: expected one of 'a', 'b'"):
+            choice("mode", bad, ("a", "b"))
+    assert mapping("opts", None) == {} and mapping("opts", {"k": 1}) == {"k": 1}
+    with pytest.raises(InvalidInputError, match=r"^opts: expected a dict"):
+        mapping("opts", "abc")
+    with pytest.raises(InvalidInputError, match=r"^opts: expected string keys"):
+        mapping("opts", {1: 2})
+
+
+@pytest.mark.parametrize("value, kind", [(np.ones(3, dtype=bool), "bool"), (np.ones(3) + 1j, "complex"),
+                                         (["1", "2", "3"], "str"), ([1, 2, 2**70], "object"),
+                                         ([1.0, None, 2.0], "object")])
+def test_arrays_of_non_real_entries_are_refused_naming_their_kind(value, kind):
+    with pytest.raises(InvalidInputError, match=rf"^x: expected a numeric array of real numbers, got a {kind} array"):
+        as_array("x", value, (3,))
+
+
+def test_arrays_of_ints_are_accepted_as_floats():
+    out = as_array("x", [1, 2, 3], (3,))
+    assert out.dtype == np.float64 and out.tolist() == [1.0, 2.0, 3.0]
+
+
+def test_lists_of_values_name_the_bad_entry():
+    assert integers("horizons", range(1, 4), minimum=1) == [1, 2, 3]
+    with pytest.raises(InvalidInputError, match=r"^horizons\[2\]: expected an integer >= 1, got 2.7"):
+        integers("horizons", [3, 5, 2.7], minimum=1)
+    with pytest.raises(InvalidInputError, match=r"^horizons: expected a list of integers, got 3"):
+        integers("horizons", 3)
+    with pytest.raises(InvalidInputError, match=r"^amps\[0\]: expected a positive"):
+        numbers_list("amps", ["1"], minimum=0.0, exclusive_minimum=True, expected="a positive number")
