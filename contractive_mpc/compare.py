@@ -21,7 +21,8 @@ An entry of ``algorithms`` is one of
   horizon, maneuver and amplitude in each process that runs its cases (the scenario it
   is given is the seed-0 one: ``Q``, ``R`` and ``wind_bound`` do not depend on the seed).
   This is what runs in parallel: the factory is pickled to the workers (joblib and Dask
-  use cloudpickle, so a lambda or a closure works) and builds its controller there, where
+  use cloudpickle: a lambda or a closure travels by value, a module-level function by
+  name, so its module must be importable there) and builds its controller there, where
   its cvxpy problem is compiled once per process. Shipping a built controller would pickle
   its compiled problem for every case;
 - a **controller instance** (anything with ``model``, ``horizon``, ``reset()`` and

@@ -56,6 +56,7 @@ def test_the_direct_backend_falls_back_when_the_solver_raises(setting):
 
 @pytest.mark.xfail(strict=True, reason="fix in algorithms/ (lead): the cvxpy backend ends the run on any exception "
                                        "other than cvxpy.SolverError (issue 14 item 8)")
+@pytest.mark.filterwarnings("ignore:simulation of plain stopped early:RuntimeWarning")
 def test_the_cvxpy_backend_falls_back_when_the_solver_raises(setting):
     model, sc = setting
     ctrl = PlainNMPC(model, sc.Q, sc.R, backend="cvxpy")
