@@ -40,6 +40,7 @@ from ..errors import (
     InvalidInputError,
     NonFinitePredictionError,
     ProblemCompiledError,
+    ProblemTooLargeError,
 )
 from ..linearization import Linearization, linearize_rollout
 from ..validation import as_array, positive_int, weight_matrix
@@ -173,7 +174,7 @@ class PlainNMPC:
         self.horizon = positive_int("horizon", horizon)
         need, have = self.compile_memory_mib(self.horizon), available_memory_mib()
         if need > COMPILE_MEMORY_SHARE * have:
-            raise InvalidInputError(
+            raise ProblemTooLargeError(
                 f"horizon: N = {horizon} needs about {need / 1024:.1f} GiB to compile {type(self).__name__} "
                 f"(it grows as N^2 with the cone constraints), more than the {have / 1024:.1f} GiB available; "
                 "use a shorter horizon")
