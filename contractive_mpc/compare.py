@@ -229,7 +229,7 @@ class Case:
     seed: int = 0
     wind_amplitude: float = 1.0
     n_steps: int | None = None
-    solver: str = "CLARABEL"
+    solver: str = "auto"
     landing_bound: float = LANDING_BOUND
     options: tuple = field(default=())
     stop_on_failure: bool = False
@@ -381,7 +381,7 @@ def _grid(entries, horizons, scenarios, seeds, amplitudes, settings) -> list[Cas
 
 def make_cases(algorithms: Iterable = ("iterated", "plain", "ipopt"), horizons: Iterable[int] = (3,),
                scenarios: Iterable[str] = ("climb_forward_land",), seeds: Iterable[int] = (0,),
-               wind_amplitudes: Iterable[float] = (1.0,), *, n_steps: int | None = None, solver: str = "CLARABEL",
+               wind_amplitudes: Iterable[float] = (1.0,), *, n_steps: int | None = None, solver: str = "auto",
                landing_bound: float = LANDING_BOUND, stop_on_failure: bool = False) -> list[Case]:
     """The grid of cases, algorithms x horizons x scenarios x amplitudes x seeds.
 
@@ -435,7 +435,7 @@ def _model():
     return DiscreteModel(Quadcopter())
 
 
-def make_controller(name: str, model, scenario, horizon: int, *, solver: str = "CLARABEL", **options):
+def make_controller(name: str, model, scenario, horizon: int, *, solver: str = "auto", **options):
     """Build the controller ``name`` for a scenario (its ``Q``, ``R`` and wind bound).
 
     Parameters
@@ -1501,7 +1501,7 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Iterable[dict]) -> None
 def compare(algorithms: Iterable = ("iterated", "plain", "ipopt"), horizons: Iterable[int] = (3,),
             scenarios: Iterable[str] = ("climb_forward_land",), seeds: Iterable[int] = (0,),
             wind_amplitudes: Iterable[float] = (1.0,), *, n_steps: int | None = None, n_jobs: int = 1,
-            scheduler=None, progress: bool = False, solver: str = "CLARABEL",
+            scheduler=None, progress: bool = False, solver: str = "auto",
             landing_bound: float = LANDING_BOUND, out=None, resume: bool = False, keep_runs: bool = True,
             callback: Callable[[dict], None] | None = None,
             scheduler_timeout: float = SCHEDULER_TIMEOUT) -> Comparison:
@@ -1588,7 +1588,7 @@ def robustness_sweep(algorithms: Iterable = ("iterated", "plain", "ipopt", "cann
                      horizon: int | Iterable[int] = 3, scenario: str | Iterable[str] = "climb_forward_land",
                      n_steps: int | None = None, until_failure: bool = True, amplitude_step: float | None = None,
                      max_amplitude: float = 20.0, n_jobs: int = 1, scheduler=None, progress: bool = False,
-                     solver: str = "CLARABEL", landing_bound: float = LANDING_BOUND, stop_on_failure: bool = True,
+                     solver: str = "auto", landing_bound: float = LANDING_BOUND, stop_on_failure: bool = True,
                      out=None, resume: bool = False, keep_runs: bool = False,
                      callback: Callable[[dict], None] | None = None,
                      scheduler_timeout: float = SCHEDULER_TIMEOUT) -> Comparison:

@@ -121,7 +121,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--landing-bound", type=_number_type("a positive finite number (m)"), default=LANDING_BOUND,
                    metavar="M",
                    help=f"touchdown horizontal error bound of the success criterion, m (default: {LANDING_BOUND})")
-    p.add_argument("--solver", default="CLARABEL", help="cvxpy solver of the convex-programming controllers")
+    p.add_argument("--solver", default="auto",
+                   help="cvxpy solver of the convex-programming controllers (auto: the package's choice per problem)")
     p.add_argument("--jobs", type=_jobs_type, default=-1, metavar="J",
                    help="parallel worker processes (joblib; default -1: all cores; 1 for timing)")
     p.add_argument("--scheduler", metavar="ADDRESS",

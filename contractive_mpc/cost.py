@@ -28,7 +28,7 @@ import scipy.linalg
 
 from .errors import IllPosedTerminalWeightError, InvalidInputError
 from .linearization import linearize
-from .validation import as_array, weight_matrix
+from .validation import as_array, choice, nonnegative_float, weight_matrix
 
 TERMINAL_WEIGHT_METHODS = ("lyapunov", "dare")
 
@@ -130,6 +130,8 @@ def terminal_weight(A, B, Q, R, method: str = "dare", *, regularization: float =
     nx = A.shape[0]
     A = as_array("A", A, (nx, nx))
     Q = weight_matrix("Q", Q, nx, definite=False)
+    method = choice("method", method, TERMINAL_WEIGHT_METHODS)
+    regularization = nonnegative_float("regularization", regularization)
     if method == "lyapunov":
         rho = float(np.abs(np.linalg.eigvals(A)).max())
         if rho >= 1.0 - 1e-9:

@@ -58,7 +58,7 @@ import numpy as np
 
 from .errors import InvalidInputError
 from .models.quadcopter import Quadcopter
-from .validation import as_array, positive_float, positive_int, weight_matrix
+from .validation import as_array, nonnegative_float, positive_float, positive_int, weight_matrix
 from .validation import seed as check_seed
 
 __all__ = [
@@ -401,13 +401,6 @@ def _check_common(seed, wind_amplitude, Ts, duration) -> tuple[int, float, float
         positive_float("Ts", Ts),
         positive_float("duration", duration),
     )
-
-
-def nonnegative_float(name: str, value) -> float:
-    """Return ``value`` as a float after checking that it is finite and >= 0."""
-    if value == 0 and not isinstance(value, (bool, str)):
-        return 0.0
-    return positive_float(name, value)
 
 
 def _wind(n_steps: int, Ts: float, seed: int, amplitude: float) -> np.ndarray:

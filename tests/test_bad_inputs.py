@@ -55,12 +55,8 @@ from contractive_mpc.models import Pendulum, PendulumParameters
 from contractive_mpc.scenarios import climb_forward_land, colored_wind, spiral_descent
 from contractive_mpc.simulation import SimulationResult, simulate
 
-LEAD = pytest.mark.xfail(strict=True, reason="fix in algorithms/ (lead)")
 DISC = pytest.mark.xfail(strict=True, reason="fix in discretization.py (another engineer)")
 LIN = pytest.mark.xfail(strict=True, reason="fix in linearization.py (another engineer)")
-COST = pytest.mark.xfail(strict=True, reason="fix in cost.py (not in this worktree's files)")
-LEAD_TERMINAL = pytest.mark.xfail(strict=True, reason="fix in algorithms/ or cost.TerminalWeights (lead): the message "
-                                                      "names 'method', the argument is 'terminal'")
 GRADER = pytest.mark.xfail(strict=True, reason="fix in grader/ (another engineer)")
 
 NAN, INF = float("nan"), float("inf")
@@ -225,7 +221,7 @@ CASES = [
      r"^method: "),
     ("terminal_weight(regularization='1')",
      lambda: terminal_weight(np.eye(12), np.zeros((12, 4)), sc().Q, sc().R, regularization="1"), E,
-     r"^regularization: ", COST),
+     r"^regularization: "),
     ("trajectory_cost(Q='Q')", lambda: trajectory_cost(np.zeros((4, 12)), np.zeros((3, 4)), np.zeros((4, 12)),
                                                        np.zeros((3, 4)), "Q", sc().R, np.eye(12)), E, r"^Q: "),
     # --- scenarios
@@ -234,7 +230,8 @@ CASES = [
     ("climb_forward_land(seed='0')", lambda: climb_forward_land("0"), E, r"^seed: "),
     ("climb_forward_land(seed=True)", lambda: climb_forward_land(True), E, r"^seed: "),
     ("climb_forward_land(seed=2**70)", lambda: climb_forward_land(2**70), E, r"^seed: .*int64"),
-    ("climb_forward_land(wind_amplitude=0)", lambda: climb_forward_land(wind_amplitude=0), E, r"^wind_amplitude: "),
+    ("climb_forward_land(wind_amplitude=-0.5)", lambda: climb_forward_land(wind_amplitude=-0.5), E,
+     r"^wind_amplitude: "),
     ("climb_forward_land(wind_amplitude='1')", lambda: climb_forward_land(wind_amplitude="1"), E,
      r"^wind_amplitude: "),
     ("climb_forward_land(wind_amplitude=nan)", lambda: climb_forward_land(wind_amplitude=NAN), E, r"^wind_amplitude: "),
@@ -267,35 +264,34 @@ CASES = [
      r"^solver: "),
     ("PlainNMPC(solver=3)", lambda: PlainNMPC(dm(), sc().Q, sc().R, solver=3), E, r"^solver: "),
     ("ContractiveNMPC(solver='OSQP')", lambda: ContractiveNMPC(dm(), sc().Q, sc().R, solver="OSQP"),
-     SolverNotSupportedError, r"^solver: OSQP solves quadratic programs only"),
+     SolverNotSupportedError, r"^solver: OSQP cannot take the problem \(a second-order cone program\)"),
     ("PlainNMPC(backend='fast')", lambda: PlainNMPC(dm(), sc().Q, sc().R, backend="fast"), E, r"^backend: "),
     ("PlainNMPC(backend='direct', solver='SCS')",
      lambda: PlainNMPC(dm(), sc().Q, sc().R, solver="SCS", backend="direct"), SolverNotSupportedError, r"^backend: "),
-    ("PlainNMPC(terminal='abc')", lambda: PlainNMPC(dm(), sc().Q, sc().R, terminal="abc"), E, r"^terminal: ",
-     LEAD_TERMINAL),
+    ("PlainNMPC(terminal='abc')", lambda: PlainNMPC(dm(), sc().Q, sc().R, terminal="abc"), E, r"^terminal: "),
     ("PlainNMPC(terminal=eye(11))", lambda: PlainNMPC(dm(), sc().Q, sc().R, terminal=np.eye(11)), E,
      r"^terminal: expected shape"),
     pytest.param("PlainNMPC(solver_options='abc')",
                  lambda: PlainNMPC(dm(), sc().Q, sc().R, solver_options="abc"), E, r"^solver_options: ",
-                 marks=LEAD, id="PlainNMPC(solver_options='abc')"),
+                 id="PlainNMPC(solver_options='abc')"),
     pytest.param("PlainNMPC(solver='SCS', solver_options={'max_iter': 5})",
                  lambda: PlainNMPC(dm(), sc().Q, sc().R, solver="SCS", backend="cvxpy",
                                    solver_options={"max_iter": 5}), E, r"^solver_options: .*max_iter",
-                 marks=LEAD, id="PlainNMPC(solver='SCS', solver_options={'max_iter': 5})"),
+                 id="PlainNMPC(solver='SCS', solver_options={'max_iter': 5})"),
     ("TubeRobustNMPC(wind_bound='1')", lambda: TubeRobustNMPC(dm(), sc().Q, sc().R, wind_bound="1"), E,
      r"^wind_bound: "),
     ("TubeRobustNMPC(wind_bound=-1)", lambda: TubeRobustNMPC(dm(), sc().Q, sc().R, wind_bound=-1), E,
      r"^wind_bound: "),
     pytest.param("TubeRobustNMPC(remainder='abc')", lambda: TubeRobustNMPC(dm(), sc().Q, sc().R, remainder="abc"), E,
-                 r"^remainder: expected a RemainderBound", marks=LEAD, id="TubeRobustNMPC(remainder='abc')"),
+                 r"^remainder: expected a RemainderBound", id="TubeRobustNMPC(remainder='abc')"),
     ("IteratedRobustNMPC(max_iterations=2.5)",
      lambda: IteratedRobustNMPC(dm(), sc().Q, sc().R, max_iterations=2.5), E, r"^max_iterations: "),
     ("IteratedRobustNMPC(tolerance='0.1')", lambda: IteratedRobustNMPC(dm(), sc().Q, sc().R, tolerance="0.1"), E,
      r"^tolerance: "),
     pytest.param("iterate(u_init='abc')", lambda: iterate(plain(), *step_args(), u_init="abc"), E, r"^u_init: ",
-                 marks=LEAD, id="iterate(u_init='abc')"),
+                 id="iterate(u_init='abc')"),
     pytest.param("iterate(u_init shape)", lambda: iterate(plain(), *step_args(), u_init=np.zeros((2, 4))), E,
-                 r"^u_init: expected shape \(3, 4\)", marks=LEAD, id="iterate(u_init shape)"),
+                 r"^u_init: expected shape \(3, 4\)", id="iterate(u_init shape)"),
     ("iterate(max_iterations=0)", lambda: iterate(plain(), *step_args(), max_iterations=0), E, r"^max_iterations: "),
     ("solve(x='abc')", lambda: solve_with(plain(), x="abc"), E, r"^x: expected a numeric array"),
     ("solve(x complex)", lambda: solve_with(plain(), x=np.zeros(12) + 1j), E, r"^x: .*complex"),
@@ -382,7 +378,7 @@ CASES = [
     ("compare(n_jobs=-3)", lambda: compare_small(n_jobs=-3), E, r"^n_jobs: "),
     ("compare(solver=3)", lambda: compare_small(solver=3), E, r"^solver: "),
     ("compare(solver='OSQP', iterated)", lambda: compare_small(algorithms=["plain", "iterated"], solver="OSQP"),
-     SolverNotSupportedError, r"^solver: OSQP solves quadratic programs only.*\(algorithms\['iterated'\] at N = 3\)"),
+     SolverNotSupportedError, r"^solver: OSQP cannot take the problem.*\(algorithms\['iterated'\] at N = 3\)"),
     ("compare(solver='NOPE')", lambda: compare_small(solver="NOPE"), SolverNotSupportedError, r"^solver: "),
     ("compare(landing_bound=-1)", lambda: compare_small(landing_bound=-1), E, r"^landing_bound: "),
     ("compare(landing_bound=nan)", lambda: compare_small(landing_bound=NAN), E, r"^landing_bound: "),
@@ -464,15 +460,12 @@ def test_a_bad_argument_raises_a_typed_error_naming_it(label, call, error, messa
     assert re.search(message, str(text)), f"{label}: {text!r} does not match {message!r}"
 
 
-@LEAD
 def test_a_state_far_outside_the_envelope_is_not_solved_without_a_word():
     """1000 m/s forward: the LTV model and the tube mean nothing there; the controller says so."""
     with pytest.warns(RuntimeWarning, match=r"^x: .*envelope"):
         solve_with(plain(), x=fast_state())
 
 
-@pytest.mark.xfail(strict=True, reason="fix in algorithms/ (lead): TubeRobustNMPC(horizon=500) allocates 14 GiB and "
-                                       "fails at its first solve with a raw numpy _ArrayMemoryError")
 def test_a_huge_horizon_is_refused_before_it_exhausts_the_memory():
     """Built and solved once under a 3 GiB address-space limit, so the claim costs seconds and never swaps."""
     code = textwrap.dedent("""

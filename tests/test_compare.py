@@ -279,9 +279,6 @@ def test_a_dask_sweep_loses_nothing_when_a_worker_is_killed_mid_run(tmp_path, fa
     assert_same_rows(got.rows[:2], plain_rows(fast_comparison))
 
 
-@pytest.mark.xfail(strict=True, reason="needs history-independent controllers (reset() restoring everything, "
-                                       "issue 14 item 5): fix in algorithms/ (lead); contractive, tube and "
-                                       "iterated differ by ~1e-14 between a reused and a fresh controller")
 def test_tables_are_bit_identical_whatever_the_order_and_the_engine(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     kw = {"seeds": [0, 1], "n_steps": 8}
@@ -408,7 +405,7 @@ def test_an_unreachable_scheduler_is_refused_quickly_before_any_case(tmp_path):
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"solver": "OSQP", "algorithms": ["plain", "iterated"]},
-     r"solver: OSQP solves quadratic programs only.*'iterated'"),
+     r"solver: OSQP cannot take the problem.*'iterated'"),
     ({"out": "FILE"}, r"^out: .* is a file, expected a folder"),
     ({"out": "FILE/sub"}, r"^out: cannot create the folder"),
     ({"n_steps": 401}, r"^n_steps: the maneuver climb_forward_land has 400 steps, got 401"),
@@ -446,7 +443,12 @@ def test_a_sweep_without_a_guaranteed_end_is_refused_before_the_first_case(kwarg
 
 # ---------------------------------------------------------------- success and the sweep
 def test_robustness_sweep_judges_landings_and_stops_an_algorithm_once_it_fails():
-    sweep = cmp.robustness_sweep(["plain"], [1.0, 40.0], seeds=[0], max_amplitude=40.0)
+    # Plain NMPC with the warm start (16) read as hover: read literally its last move has no thrust and it
+    # lands 1 m high (docs/design.md, decision 7), which is not what this test is about.
+    def plain_hover(model, scenario, horizon):
+        return PlainNMPC(model, scenario.Q, scenario.R, horizon=horizon, warm_start="hover")
+
+    sweep = cmp.robustness_sweep({"plain": plain_hover}, [1.0, 40.0], seeds=[0], max_amplitude=40.0)
     rows = {r["wind_N"]: r for r in sweep.rows}
     assert sorted(rows) == [1.0, 40.0]  # nothing flown after the failure at 40 N
     ok, bad = rows[1.0], rows[40.0]

@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..linearization import linearize_rollout
-from ..validation import as_array, positive_float, positive_int
+from ..validation import as_array, choice, positive_float, positive_int
 from .plain import PlainNMPC
 from .result import SolveResult
 from .tube import TubeRobustNMPC
@@ -84,8 +84,7 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
                                 f"got {type(controller).__name__}")
     max_iterations = positive_int("max_iterations", max_iterations)
     tolerance = positive_float("tolerance", tolerance)
-    if not isinstance(bounds, str) or bounds not in ITERATION_BOUNDS:
-        raise InvalidInputError(f"bounds: expected one of {ITERATION_BOUNDS}, got {bounds!r}")
+    bounds = choice("bounds", bounds, ITERATION_BOUNDS)
     x, x_ref, u_ref, d = controller._check_step_inputs(x, x_ref, u_ref, d)
     u0 = (controller.warm_start(u_ref) if u_init is None
           else as_array("u_init", u_init, (controller.horizon, controller.model.nu)))
@@ -143,9 +142,7 @@ class IteratedRobustNMPC(TubeRobustNMPC):
                  bounds: str = "previous_pass", **kwargs):
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_float("tolerance", tolerance)
-        if not isinstance(bounds, str) or bounds not in ITERATION_BOUNDS:
-            raise InvalidInputError(f"bounds: expected one of {ITERATION_BOUNDS}, got {bounds!r}")
-        self.bounds = bounds
+        self.bounds = choice("bounds", bounds, ITERATION_BOUNDS)
         super().__init__(model, Q, R, **kwargs)
 
     def solve(self, x, x_ref, u_ref, d) -> SolveResult:

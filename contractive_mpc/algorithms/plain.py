@@ -27,7 +27,9 @@ How a solve reaches its solver: :mod:`contractive_mpc.algorithms.backends`.
 from __future__ import annotations
 
 import os
+import resource
 import time
+import warnings
 from collections.abc import Callable
 
 import cvxpy as cp
@@ -43,7 +45,7 @@ from ..errors import (
     ProblemTooLargeError,
 )
 from ..linearization import Linearization, linearize_rollout
-from ..validation import as_array, positive_int, weight_matrix
+from ..validation import as_array, choice, positive_int, weight_matrix
 from . import describe as _describe
 from .backends import BACKENDS, IN_PLACE_SOLVERS, SCREEN_RTOL, ConeCheck, SolveOutcome, generic_check, make_backend
 from .backends.solvers import check_options, is_linear_constraint, solver_name
@@ -75,15 +77,18 @@ COMPILE_MEMORY_SHARE = 0.8
 
 
 def available_memory_mib() -> float:
-    """Memory available to a new allocation (``MemAvailable`` on Linux, else the physical memory), in MiB."""
+    """Memory a new allocation may take, in MiB: ``MemAvailable`` (Linux) or the physical memory,
+    capped by the address-space limit (``ulimit -v``) when one is set."""
+    available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
     try:
         with open("/proc/meminfo") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) / 1024.0
+                    available = int(line.split()[1]) / 1024.0
     except OSError:
         pass
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    return available if soft == resource.RLIM_INFINITY else min(available, soft / 2**20)
 
 
 def assign(parameter: cp.Parameter, value) -> None:
@@ -178,12 +183,8 @@ class PlainNMPC:
                 f"horizon: N = {horizon} needs about {need / 1024:.1f} GiB to compile {type(self).__name__} "
                 f"(it grows as N^2 with the cone constraints), more than the {have / 1024:.1f} GiB available; "
                 "use a shorter horizon")
-        if not isinstance(warm_start, str) or warm_start not in WARM_STARTS:
-            raise InvalidInputError(f"warm_start: expected one of {WARM_STARTS}, got {warm_start!r}")
-        self.warm_start_reading = warm_start
-        if not isinstance(backend, str) or backend not in BACKENDS:
-            raise InvalidInputError(f"backend: expected one of {BACKENDS}, got {backend!r}")
-        self._backend_choice = backend
+        self.warm_start_reading = choice("warm_start", warm_start, WARM_STARTS)
+        self._backend_choice = choice("backend", backend, BACKENDS)
         nx, nu = model.nx, model.nu
         self.Q = weight_matrix("Q", Q, nx, definite=False)
         self.R = weight_matrix("R", R, nu, definite=True)
@@ -197,6 +198,10 @@ class PlainNMPC:
         self.u_lower = np.asarray(model.model.input_lower, dtype=float)
         self.u_upper = np.asarray(model.model.input_upper, dtype=float)
         self._L_Q, self._L_R = weight_factor(self.Q), weight_factor(self.R)
+        try:
+            self._envelope = tuple(np.asarray(b, dtype=float) for b in model.model.state_envelope)
+        except (NotImplementedError, TypeError, AttributeError):
+            self._envelope = None
         self._user_groups: dict[str, tuple[tuple, cp.Expression | None]] = {}
         self._previous: np.ndarray | None = None
         self._solved = False
@@ -594,8 +599,17 @@ class PlainNMPC:
 
     def _check_step_inputs(self, x, x_ref, u_ref, d):
         N, nx, nu, nd = self.horizon, self.model.nx, self.model.nu, self.model.nd
-        return (as_array("x", x, (nx,)), as_array("x_ref", x_ref, (N + 1, nx)), as_array("u_ref", u_ref, (N, nu)),
-                as_array("d", d, (N, nd)))
+        checked = (as_array("x", x, (nx,)), as_array("x_ref", x_ref, (N + 1, nx)),
+                   as_array("u_ref", u_ref, (N, nu)), as_array("d", d, (N, nd)))
+        if self._envelope is not None:
+            lower, upper = self._envelope
+            outside = (checked[0] < lower) | (checked[0] > upper)
+            if outside.any():  # solvable, but the linearization and the tube's remainder bound are not for it
+                names = [self.model.model.state_names[i] for i in np.flatnonzero(outside)]
+                warnings.warn(f"x: the state is outside the model's flight envelope in {', '.join(names)}; the "
+                              "LTV model (9) and the remainder bound of (20) are not meant for it", RuntimeWarning,
+                              stacklevel=3)
+        return checked
 
     def solve(self, x, x_ref, u_ref, d) -> SolveResult:
         """One instant of Algorithm 1.
