@@ -1,0 +1,182 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: -jupytext.text_representation.jupytext_version
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 4: spiral descent with controlled yaw (Sec. 5.2, Figs. 3 and 4)
+#
+# The second maneuver: a spiral descent during which the yaw is controlled "in such a way that the
+# quadcopter x-axis is always aligned with the circumference radius", so the vehicle always looks at
+# the centre of the spiral (think of a camera inspecting a tower). The controller is again the
+# iterated robust NMPC with $N = 3$ and $T_s = 0.1$ s, now with
+#
+# $$Q = \mathrm{diag}(100, 1, 100, 10, 0, 10, 0, 10, 0, 10, 0, 10), \qquad
+#   R = \mathrm{diag}(0.1, 0.1, 0.1, 0.1). \tag{24}$$
+#
+# The paper gives the shape of the maneuver only. The package's choices (radius, rates, the hover
+# before the spiral, the wind) are in `scenario.values`, and one departure from (24) is documented
+# in `spiral_descent`: $Q_{\psi\psi} = 10$ instead of 0, because a cost that does not see $\psi$ does
+# not control the yaw. The yaw reference points the body $x$-axis at the centre,
+# $\psi^{\mathrm{ref}} = \operatorname{atan2}(e_c - e, n_c - n)$, and the reference body velocities are
+# the path velocity rotated by $-\psi$. The package's Figs. 3 and 4 (`contractive_mpc.figures.fig3_spiral_data`,
+# `fig4_spiral_data`) come from the same run.
+
+# %%
+import warnings
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import contractive_mpc as cm
+from contractive_mpc import plotting, settings
+from contractive_mpc.simulation import simulate
+
+np.set_printoptions(precision=4, suppress=True, linewidth=110)
+# cvxpy warns "Solution may be inaccurate" when Clarabel stops at reduced accuracy. The package then
+# checks the point against every constraint before it uses it and keeps the solver status in the
+# result (contractive_mpc/algorithms/plain.py), so the warning adds nothing to a lesson.
+warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+# CONTRACTIVE_MPC_FAST=1 shortens every closed loop (the test suite turns it on).
+print("fast mode:", settings.fast_mode())
+
+# %%
+from contractive_mpc.scenarios import spiral_descent
+
+scenario = spiral_descent(seed=0)
+print(scenario.caption())
+print("\nvalues the paper does not give (scenario.values):")
+for key, (value, unit) in scenario.values.items():
+    print(f"  {key:<24} {value:g} {unit}")
+print("diag Q =", np.diag(scenario.Q))
+
+# %%
+model = cm.DiscreteModel(cm.Quadcopter())      # Appendix D, RK4 with Ts = 0.1 s
+
+# %%
+ctrl = cm.IteratedRobustNMPC(model, scenario.Q, scenario.R, horizon=3, wind_bound=scenario.wind_bound)
+n_steps = settings.steps(scenario.n_steps, 200)     # 65 s, or 20 s in fast mode
+result = simulate(ctrl, scenario, n_steps=n_steps)
+for key, value in result.summary().items():
+    print(f"  {key:<22} {value:.4g}")
+
+# %% [markdown]
+# ## Fig. 3: the path in 3-D
+#
+# The axes are a map (east to the right, north up the page, altitude up), the arrows the body
+# $x$-axis every 4 s. Grey: after touchdown. The plant has no ground contact, so after touchdown the
+# controller keeps "hovering" at $h \approx 0$ and the wind can still push the vehicle sideways.
+
+# %%
+touchdown = int(round(scenario.values["touchdown_time"][0] / scenario.Ts))
+with plotting.style():
+    fig = plt.figure(figsize=(11, 5))
+    ax3d = fig.add_subplot(1, 2, 1, projection="3d")
+    plotting.plot_path(ax3d, result, heading_every=40, touchdown_index=touchdown)
+    ax3d.set_title("Fig. 3: spiral descent")
+    ax_top = fig.add_subplot(1, 2, 2)
+    plotting.plot_path(ax_top, result, heading_every=40, touchdown_index=touchdown)
+    centre = (scenario.values["spiral_centre_east"][0], scenario.values["spiral_centre_north"][0])
+    ax_top.plot(*centre, "k+", markersize=12, label="centre")
+    ax_top.set_title("seen from above")
+    ax_top.legend(loc="upper left", fontsize=8)
+    plt.show()
+
+# %% [markdown]
+# ## The heading
+#
+# Does the vehicle look at the centre? Compare the yaw with its reference, and with the bearing of
+# the centre seen from where the vehicle actually *is* (which is what a camera would care about).
+
+# %%
+K = result.n_steps
+n, e, psi = result.x[:K, 0], result.x[:K, 1], result.x[:K, 8]
+c_n, c_e = scenario.values["spiral_centre_north"][0], scenario.values["spiral_centre_east"][0]
+bearing = np.unwrap(np.arctan2(c_e - e, c_n - n))
+bearing += 2 * np.pi * np.round((psi[0] - bearing[0]) / (2 * np.pi))
+
+def wrap(angle):
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+heading_error = wrap(psi - result.x_ref[:, 8])
+look_error = wrap(psi - bearing)
+t_start = scenario.values["spiral_start_time"][0]
+on_spiral = (result.t >= t_start) & (result.t < scenario.values["touchdown_time"][0])
+if on_spiral.any():
+    print(f"on the spiral: max |psi - psi_ref| = {np.abs(heading_error[on_spiral]).max():.4f} rad, "
+          f"max |psi - bearing of the centre| = {np.abs(look_error[on_spiral]).max():.4f} rad")
+
+with plotting.style():
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
+    ax1.plot(result.t, result.x_ref[:, 8], **plotting.REFERENCE_STYLE)
+    ax1.plot(result.t, psi, **plotting.algorithm_style("iterated", label=r"$\psi$"))
+    ax1.set_ylabel(r"yaw $\psi$ [rad]")
+    ax1.legend(loc="upper left")
+    ax2.plot(result.t, heading_error, **plotting.algorithm_style("iterated", label=r"$\psi - \psi^{ref}$"))
+    ax2.plot(result.t, look_error, color="0.3", linestyle="--", linewidth=1.2, label=r"$\psi$ - bearing of the centre")
+    ax2.set_ylabel("angle error [rad]")
+    ax2.set_xlabel("time $t$ [s]")
+    ax2.legend(loc="upper left", fontsize=9)
+    plt.show()
+
+# %% [markdown]
+# ## Fig. 4(a): rotor speeds, Fig. 4(b): cost and bound
+#
+# The paper observes that opposite propellers vary alike and that the inputs stay nearly constant
+# during the descent, and that $\mathcal J(k)$ is nearly constant on the spiral and tends to zero
+# on the ground.
+
+# %%
+with plotting.style():
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    plotting.plot_rotor_speeds(ax1, result)
+    ax1.legend(loc="upper right", ncols=3, fontsize=8)
+    ax1.set_title("Fig. 4(a): rotor speeds")
+    plotting.plot_costs(ax2, result)
+    ax2.legend(loc="upper right", fontsize=8)
+    ax2.set_title(r"Fig. 4(b): $\mathcal{J}(k)$ and $\mathcal{J}_0(k)$")
+    for ax in (ax1, ax2):
+        ax.axvline(t_start, color="0.5", linewidth=0.8, linestyle=":")
+    plt.show()
+rms_axes = np.sqrt(np.mean((result.x[:K, :3] - result.x_ref[:, :3])[result.t < scenario.values["touchdown_time"][0]] ** 2, axis=0))
+print("RMS error before touchdown, (n, e, h) =", rms_axes.round(3), "m")
+u = result.u
+print("mean |Omega_0 - Omega_2| =", np.mean(np.abs(u[:, 0] - u[:, 2])).round(3),
+      "rad/s;  mean |Omega_0 - Omega_1| =", np.mean(np.abs(u[:, 0] - u[:, 1])).round(3), "rad/s")
+
+# %%
+assert result.completed and result.fallback_count == 0
+assert np.all(result.J <= result.J0 * (1 + 1e-6) + 1e-8)                 # (15)
+assert np.all(result.J_delta <= result.J0_delta * (1 + 1e-6) + 1e-8)     # (21)
+flying = result.t < scenario.values["touchdown_time"][0]
+rms_flying = np.sqrt(np.mean(result.position_error[flying] ** 2))
+print(f"before touchdown: RMS position error {rms_flying:.3f} m, max {result.position_error[flying].max():.3f} m")
+assert rms_flying < 0.5 and result.position_error[flying].max() < 1.5
+if on_spiral.any():
+    assert np.abs(heading_error[on_spiral]).max() < 0.2
+if result.n_steps > touchdown:
+    assert abs(result.x[touchdown, 2]) <= 0.05, "on the ground at touchdown"
+
+# %% [markdown]
+# ## Questions
+#
+# 1. The yaw rate on the spiral is constant, $r = 2\pi/40$ rad/s. Which rotor pairs must differ to
+#    hold a yaw rate against the drag term $k\rho A r / I_z$ of (45), and how large is that difference?
+#    Compare it with `mean |Omega_0 - Omega_2|` and `mean |Omega_0 - Omega_1|` above: what are the
+#    rotor differences of Fig. 4(a) mostly doing?
+# 2. With $Q_{\psi\psi} = 0$, as printed in (24), what would the controller do with the yaw? Try it:
+#    `dataclasses.replace(scenario, Q=...)` gives a variant of the scenario.
+# 3. On a circle north and east play symmetric roles, yet the printed RMS error of $e$ is much larger
+#    than that of $n$. Find the reason in (24). The heading error and the error to the bearing of the
+#    centre differ for the same reason: when can the vehicle have $\psi = \psi^{\mathrm{ref}}$ and still
+#    not look at the centre? Which weights would you choose for this maneuver?

@@ -1,0 +1,204 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: -jupytext.text_representation.jupytext_version
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 7: the outer bounding tube against Monte Carlo trajectories
+#
+# Sec. 3 writes the nonlinear system as the LTV model plus the second-order Taylor remainder,
+#
+# $$\tilde x_{k+1|k} = A_{k|k}\tilde x_{k|k} + B_{k|k}\tilde u_{k|k} + R_1(\tilde x_k, \tilde u_k, \tilde d_k), \tag{20}$$
+#
+# and proposes to maximize $R_1$ to obtain the worst trajectory $\mathbf x^\Delta_k$ and an outer tube
+# that "contains all the system state trajectories". The paper leaves the maximization open
+# (footnote 4). The package (`contractive_mpc/algorithms/tube.py`) bounds the deviation
+# $e_i = x_i - x^r_i$ of the nonlinear trajectory from the linearization trajectory, for every
+# disturbance in the box $|d - \hat d| \le \rho_d$, by the recursion (element-wise absolute values)
+#
+# $$w_{i+1} = |A_i|\,w_i + |B_{d,i}|\,\rho_d + r(w_i, \rho_d), \qquad w_0 = 0,$$
+#
+# where $r$ bounds $|R_1|$ with a sampled supremum of the Hessians of $F$ over the flight envelope
+# (`RemainderBound` in `contractive_mpc/linearization.py`), and $\rho_d = b + |\hat d|$ since the true
+# wind is anywhere in $[-b, b]$ with $b = 1$ N. Here we test the claim: simulate the nonlinear plant
+# under many random admissible winds and count how many trajectories leave the tube.
+
+# %%
+import warnings
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import contractive_mpc as cm
+from contractive_mpc import plotting, settings
+from contractive_mpc.simulation import simulate
+
+np.set_printoptions(precision=4, suppress=True, linewidth=110)
+# cvxpy warns "Solution may be inaccurate" when Clarabel stops at reduced accuracy. The package then
+# checks the point against every constraint before it uses it and keeps the solver status in the
+# result (contractive_mpc/algorithms/plain.py), so the warning adds nothing to a lesson.
+warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+# CONTRACTIVE_MPC_FAST=1 shortens every closed loop (the test suite turns it on).
+print("fast mode:", settings.fast_mode())
+
+# %%
+from contractive_mpc.scenarios import climb_forward_land
+
+scenario = climb_forward_land(seed=0)
+model = cm.DiscreteModel(cm.Quadcopter())
+Q, R, b = scenario.Q, scenario.R, scenario.wind_bound
+N = 3
+
+# A state from a closed-loop run: the last state of the run, climbing (and moving north at full length).
+run = simulate(cm.IteratedRobustNMPC(model, Q, R, horizon=N, wind_bound=b), scenario,
+               n_steps=settings.steps(150, 60))
+k = run.n_steps
+x_k = run.x[k]
+x_ref, u_ref = scenario.reference(scenario.Ts * (k + np.arange(N + 1)))
+u_ref = u_ref[:N]
+d_hat = np.tile(run.wind[k - 1], (N, 1))        # footnote 1: the last measured wind, held
+print(f"t = {k * scenario.Ts:.1f} s, position {x_k[:3]}, velocity {x_k[3:6]}")
+print("wind estimate d^ =", d_hat[0])
+
+# %% [markdown]
+# The tube is taken along a linearization trajectory: here the nominal prediction of the tube
+# controller's plan at $x_k$, `linearize_rollout(model, x_k, u, d_hat)`, with `ctrl.tube(lin)` giving
+# the half-widths $w_i$, shape $(N+1, n_x)$.
+
+# %%
+ctrl = cm.TubeRobustNMPC(model, Q, R, horizon=N, wind_bound=b)
+plan = ctrl.solve(x_k, x_ref, u_ref, d_hat)
+lin = cm.linearize_rollout(model, x_k, plan.u, d_hat)
+width = ctrl.tube(lin)
+names = model.model.state_names
+print("half-widths w_i of the states that move (rows i = 0..N):")
+moving = [j for j in range(model.nx) if width[:, j].max() > 0]
+print("  " + "".join(f"{names[j]:>9}" for j in moving))
+for i in range(N + 1):
+    print(f"{i} " + "".join(f"{width[i, j]:9.4f}" for j in moving))
+rho_d = b + np.abs(lin.d)
+assert np.allclose(width, cm.algorithms.outer_tube(lin, ctrl.remainder, rho_d))   # the recursion above
+
+# %% [markdown]
+# ## Monte Carlo
+#
+# 200 winds drawn uniformly in the box $[-b, b]^{3}$ at every stage, and 200 drawn at its vertices
+# ($\pm b$ in each component, the extreme gusts), each pushed through the nonlinear map $F$ with
+# `model.rollout` under the same inputs.
+
+# %%
+rng = np.random.default_rng(0)
+n_mc = 200
+winds = {
+    "uniform": rng.uniform(-b, b, size=(n_mc, N, 3)),
+    "vertices": b * rng.choice([-1.0, 1.0], size=(n_mc, N, 3)),
+}
+deviation, contained = {}, {}
+for kind, ws in winds.items():
+    trajs = np.array([model.rollout(x_k, plan.u, w) for w in ws])      # (n_mc, N + 1, nx)
+    deviation[kind] = trajs - lin.x
+    contained[kind] = np.all(np.abs(deviation[kind]) <= width + 1e-12, axis=(1, 2))
+    in_envelope = np.mean([ctrl.remainder.contains(t[:-1], plan.u, w) for t, w in zip(trajs, ws, strict=True)])
+    print(f"{kind:>8}: {contained[kind].mean():.1%} of the trajectories inside the tube, "
+          f"{in_envelope:.0%} inside the envelope of the remainder bound")
+worst = np.max(np.abs(np.concatenate(list(deviation.values()))), axis=0)
+with np.errstate(invalid="ignore", divide="ignore"):
+    tightness = np.where(width > 0, worst / width, np.nan)
+print("largest |deviation| / half-width per state (i = 1..N):")
+print("  " + "".join(f"{names[j]:>7}" for j in moving))
+for i in range(1, N + 1):
+    print(f"{i} " + "".join(f"{tightness[i, j]:7.3f}" for j in moving))
+
+# %%
+t_pred = (k + np.arange(N + 1)) * scenario.Ts
+panels = [(0, "north $n$"), (1, "east $e$"), (2, "altitude $h$"), (3, "$u$"), (4, "$v$"), (5, "$w$")]
+with plotting.style():
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    for ax, (j, label) in zip(axes.ravel(), panels, strict=True):
+        ax.fill_between(t_pred, -width[:, j], width[:, j], color=plotting.ALGORITHM_COLORS["tube"],
+                        alpha=0.25, label="outer tube")
+        for kind, color in (("uniform", "0.45"), ("vertices", "black")):
+            ax.plot(t_pred, deviation[kind][:, :, j].T, color=color, linewidth=0.4, alpha=0.4)
+        unit = "m" if j < 3 else "m/s"
+        ax.set_title(f"{label}: deviation from $x^r$ [{unit}]", fontsize=11)
+    for ax in axes[1]:
+        ax.set_xlabel("time $t$ [s]")
+    axes[0, 0].legend(loc="upper left", fontsize=9)
+    fig.suptitle(f"outer tube and {2 * n_mc} nonlinear trajectories (grey: uniform winds, black: vertices)")
+    plt.show()
+
+# %% [markdown]
+# ## A longer horizon
+#
+# The recursion has no horizon limit. Over 10 steps the remainder term, quadratic in $w$, starts to
+# matter; does the tube still contain the trajectories?
+
+# %%
+N10 = 10
+ctrl10 = cm.TubeRobustNMPC(model, Q, R, horizon=N10, wind_bound=b)
+x_ref10, u_ref10 = scenario.reference(scenario.Ts * (k + np.arange(N10 + 1)))
+d_hat10 = np.tile(run.wind[k - 1], (N10, 1))
+plan10 = ctrl10.solve(x_k, x_ref10, u_ref10[:N10], d_hat10)
+lin10 = cm.linearize_rollout(model, x_k, plan10.u, d_hat10)
+width10 = ctrl10.tube(lin10)
+ws10 = b * rng.choice([-1.0, 1.0], size=(n_mc, N10, 3))
+dev10 = np.array([model.rollout(x_k, plan10.u, w) for w in ws10]) - lin10.x
+contained10 = np.all(np.abs(dev10) <= width10 + 1e-12, axis=(1, 2))
+print(f"N = 10: {contained10.mean():.1%} inside; final half-widths n, e, h = {width10[-1, :3].round(3)} m")
+
+t10 = (k + np.arange(N10 + 1)) * scenario.Ts
+with plotting.style():
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True)
+    for ax, (j, label) in zip(axes, panels[:3], strict=True):
+        ax.fill_between(t10, -width10[:, j], width10[:, j], color=plotting.ALGORITHM_COLORS["tube"], alpha=0.25)
+        ax.plot(t10, dev10[:, :, j].T, color="black", linewidth=0.4, alpha=0.4)
+        ax.set_title(f"{label}: deviation from $x^r$ [m], N = 10", fontsize=11)
+        ax.set_xlabel("time $t$ [s]")
+    plt.show()
+
+# %% [markdown]
+# ## The decision documented in `tube.py`: the tube bounds the disturbance, not the decision
+#
+# The recursion above has no $|B_u|\,\rho_u$ term: the tube is taken under the linearization inputs
+# themselves. A tube that also covered a box $|\tilde u| \le \rho_u$ of decisions would add
+# $|B_{u,i}|\,\rho_u$ at every step and, through the state-input blocks of the Hessians, a remainder
+# that grows quadratically with $\rho_u$. The linearization error of the decision is instead what the
+# inner iterations of Algorithm 2 remove: at their fixed point $\tilde{\mathbf u} = 0$ and the
+# linearization trajectory *is* the nominal one. Compute the rejected alternative with
+# $\rho_u = 20$ rad/s (a tenth of hover):
+
+# %%
+rho_u = np.full(model.nu, 20.0)
+w_alt = np.zeros_like(width)
+for i in range(N):
+    r = ctrl.remainder.bound(np.concatenate([w_alt[i], rho_u, rho_d[i]]))
+    w_alt[i + 1] = np.abs(lin.A[i]) @ w_alt[i] + np.abs(lin.B_u[i]) @ rho_u + np.abs(lin.B_d[i]) @ rho_d[i] + r
+for j in (0, 2, 6, 7, 9):
+    print(f"{names[j]:>6}: half-widths with a decision box {w_alt[:, j].round(3)}  vs. without {width[:, j].round(4)}")
+
+# %%
+for kind in winds:
+    assert contained[kind].all(), f"{kind}: {np.count_nonzero(~contained[kind])} trajectories left the tube"
+assert contained10.all()
+assert plan.status in ("optimal", "optimal_inaccurate") and not plan.fallback
+
+# %% [markdown]
+# ## Questions
+#
+# 1. The positions and velocities of the tube are nearly tight (ratios close to 1) at $i = 1$ and
+#    looser later. Why is the first step tight? (Hint: how does $e_1$ depend on the wind?)
+# 2. The attitude rows of the tube are zero. Is that right for this model, in which the wind is a
+#    force at the centre of gravity? What would change with a wind *torque*?
+# 3. The remainder bound is a sampled supremum over an envelope (`model.model.state_envelope`). What
+#    happens to the guarantee when a trajectory leaves the envelope, and how would you detect it in a
+#    controller?
