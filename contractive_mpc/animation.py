@@ -98,7 +98,7 @@ def body_frame(x, *, arm: float = 0.24) -> dict[str, np.ndarray]:
 
 
 def animate_flight(result, *, reference=None, t=None, max_frames: int = 60, arm: float | None = None,
-                   speed: float = 8.0, title: str = "", figsize=(6.4, 5.2), dpi: int = 80) -> FuncAnimation:
+                   speed: float = 8.0, title: str = "", ax=None, figsize=(6.4, 5.2), dpi: int = 80) -> FuncAnimation:
     """An animation of a flight: the path so far, the reference, and the vehicle's body at each frame.
 
     Each frame draws the vehicle at one sampling instant: the four arms (the front pair in the
@@ -125,9 +125,13 @@ def animate_flight(result, *, reference=None, t=None, max_frames: int = 60, arm:
         Playback speed relative to real time when times are known (8: a 40 s flight plays in
         5 s); without times a frame lasts 100 ms.
     title : str, optional
-        Figure title.
+        Title of the axes.
+    ax : mpl_toolkits.mplot3d.axes3d.Axes3D, optional
+        A 3-D axes to draw on, for example one on which landmarks are already drawn (the
+        axis limits are set here, from the path and the reference). By default a new figure
+        outside ``pyplot`` (:func:`contractive_mpc.plotting.new_figure`) of size ``figsize``.
     figsize : tuple of float, optional
-        Figure size (inches).
+        Size (inches) of the new figure when ``ax`` is not given.
     dpi : int, optional
         Resolution of the rendered frames (``to_jshtml`` embeds one PNG per frame).
 
@@ -170,7 +174,11 @@ def animate_flight(result, *, reference=None, t=None, max_frames: int = 60, arm:
     interval = 100.0 if t is None or step <= 0 else max(20.0, 1000.0 * step / float(speed))  # ms per frame
 
     with plotting.style():
-        fig, ax = plotting.new_figure(figsize=figsize, subplot_kw={"projection": "3d"})
+        if ax is None:
+            fig, ax = plotting.new_figure(figsize=figsize, subplot_kw={"projection": "3d"})
+        elif getattr(ax, "name", "") != "3d":
+            raise ValueError("ax: expected a 3-D axes (projection='3d')")
+        fig = ax.figure
         fig.set_dpi(dpi)
         if reference is not None:
             ax.plot(reference[:K, 1], reference[:K, 0], reference[:K, 2], **plotting.REFERENCE_STYLE)

@@ -93,6 +93,33 @@ with plotting.style():
     plt.show()
 
 # %% [markdown]
+# ## The flight, animated
+#
+# The figure shows where the vehicle went; the animation shows how it was *oriented* on the way. Each
+# frame draws the body at one sampling instant from the attitude $(\phi, \theta, \psi)$ of (43): the
+# four arms (the front pair, rotors 0 and 3, in orange), the body $x$-axis (the heading, where a fixed
+# camera would look) and the thrust axis $-z$. `contractive_mpc.animation.animate_flight` builds a
+# `matplotlib.animation.FuncAnimation`; `to_jshtml()` renders it into the notebook with play controls.
+# The arms are drawn larger than the model's $d = 0.24$ m so that the attitude is visible at this scale.
+#
+# Watch the heading arrow during the descent: does it point at the centre of the spiral (the black
+# cross)? And the thrust axis: which way does it tilt on the circle, and why must it tilt at all when
+# the vehicle flies at constant speed?
+
+# %%
+from IPython.display import HTML
+
+from contractive_mpc import animation
+
+with plotting.style():
+    fig, ax = plotting.new_figure(figsize=(6.4, 5.2), subplot_kw={"projection": "3d"})
+    ax.plot([scenario.values["spiral_centre_east"][0]], [scenario.values["spiral_centre_north"][0]], [0.0],
+            "k+", markersize=10)                    # the centre, on the ground
+anim = animation.animate_flight(result, ax=ax, max_frames=settings.steps(90, 20), title="Sec. 5.2: spiral descent")
+print(f"{len(anim.frame_indices)} frames, one every {np.diff(anim.frame_indices).mean() * scenario.Ts:.1f} s of flight")
+HTML(anim.to_jshtml())
+
+# %% [markdown]
 # ## The heading
 #
 # Does the vehicle look at the centre? Compare the yaw with its reference, and with the bearing of
@@ -154,6 +181,54 @@ u = result.u
 print("mean |Omega_0 - Omega_2| =", np.mean(np.abs(u[:, 0] - u[:, 2])).round(3),
       "rad/s;  mean |Omega_0 - Omega_1| =", np.mean(np.abs(u[:, 0] - u[:, 1])).round(3), "rad/s")
 
+# %% [markdown]
+# ### Your turn: the rotor speeds that hold the yaw rate
+#
+# On the spiral the yaw rate is constant, $r = 2\pi/40$ rad/s (`scenario.values["spiral_angular_rate"]`),
+# so the last row of (45) needs a yaw torque that balances the rotational drag:
+#
+# $$\frac{\epsilon}{I_z}\left(\Omega_0^2 - \Omega_1^2 + \Omega_2^2 - \Omega_3^2\right) = \frac{k\rho A}{I_z}\, r .$$
+#
+# Let rotors 0 and 2 spin at $\bar\Omega + \delta$ and rotors 1 and 3 at $\bar\Omega - \delta$, with
+# $\bar\Omega$ the hover speed (`model.model.hover_speed`). How large is $\Omega_0 - \Omega_1 = 2\delta$,
+# in rad/s? The parameters are in `model.model.params` (`k`, `rho`, `A`, `eps`). Replace `...` by your
+# expression, run the cell, then run the check.
+
+# %% tags=["your-turn"]
+yaw_rotor_difference = ...  # Omega_0 - Omega_1 [rad/s]
+
+# %% tags=["check"]
+if yaw_rotor_difference is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    def yaw_acceleration(delta):  # r' of (45) on the spiral with rotors 0, 2 at hover + delta, 1, 3 at hover - delta
+        x_spin = model.model.equilibrium_state()
+        x_spin[11] = scenario.values["spiral_angular_rate"][0]
+        u_spin = model.model.hover_speed + np.array([delta, -delta, delta, -delta])
+        return model.model.f(x_spin, u_spin, np.zeros(3))[11]
+
+    # r' is affine in delta ((O + d)^2 - (O - d)^2 = 4 O d): its root is the delta that holds the rate
+    expected = 2 * yaw_acceleration(0.0) / (yaw_acceleration(0.0) - yaw_acceleration(1.0))
+    assert np.isclose(yaw_rotor_difference, expected, rtol=0.02), (
+        f"not quite: {yaw_rotor_difference!r} rad/s; with (O + d)^2 - (O - d)^2 = 4 O d, the left-hand side "
+        "is 8 O d eps / I_z")
+    print(f"correct: Omega_0 - Omega_1 = {expected:.2e} rad/s holds the yaw rate. In the flight above the mean "
+          f"|Omega_0 - Omega_1| is {np.mean(np.abs(u[:, 0] - u[:, 1])):.3f} rad/s.")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# With $(\bar\Omega + \delta)^2 - (\bar\Omega - \delta)^2 = 4\bar\Omega\delta$ for each pair, the balance
+# reads $8\bar\Omega\delta\,\epsilon = k\rho A\, r$, so $\Omega_0 - \Omega_1 = 2\delta = k\rho A\, r / (4\bar\Omega\epsilon)$:
+#
+# ```python
+# params = model.model.params
+# r_spiral = scenario.values["spiral_angular_rate"][0]
+# yaw_rotor_difference = params.k * params.rho * params.A * r_spiral / (4 * model.model.hover_speed * params.eps)
+# ```
+#
+# </details>
+
 # %%
 assert result.completed and result.fallback_count == 0
 assert np.all(result.J <= result.J0 * (1 + 1e-6) + 1e-8)                 # (15)
@@ -170,10 +245,9 @@ if result.n_steps > touchdown:
 # %% [markdown]
 # ## Questions
 #
-# 1. The yaw rate on the spiral is constant, $r = 2\pi/40$ rad/s. Which rotor pairs must differ to
-#    hold a yaw rate against the drag term $k\rho A r / I_z$ of (45), and how large is that difference?
-#    Compare it with `mean |Omega_0 - Omega_2|` and `mean |Omega_0 - Omega_1|` above: what are the
-#    rotor differences of Fig. 4(a) mostly doing?
+# 1. Compare the rotor difference that holds the yaw rate (the exercise above) with
+#    `mean |Omega_0 - Omega_2|` and `mean |Omega_0 - Omega_1|` printed under Fig. 4: what are the
+#    rotor differences of Fig. 4(a) mostly doing, if not turning the vehicle?
 # 2. With $Q_{\psi\psi} = 0$, as printed in (24), what would the controller do with the yaw? Try it:
 #    `dataclasses.replace(scenario, Q=...)` gives a variant of the scenario.
 # 3. On a circle north and east play symmetric roles, yet the printed RMS error of $e$ is much larger

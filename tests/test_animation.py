@@ -107,6 +107,19 @@ def test_animation_of_a_short_run_stops_at_non_finite_states():
     anim.to_jshtml()
 
 
+def test_animation_draws_on_given_axes():
+    from contractive_mpc import plotting
+
+    fig, ax = plotting.new_figure(subplot_kw={"projection": "3d"})
+    landmark, = ax.plot([0.0], [0.0], [0.0], "k+")
+    anim = animation.animate_flight(_spiral_states(8), ax=ax, max_frames=3)
+    assert landmark in ax.lines and len(ax.lines) > 1
+    anim.to_jshtml()
+    _, flat = plotting.new_figure()
+    with pytest.raises(ValueError, match="3-D"):
+        animation.animate_flight(_spiral_states(8), ax=flat)
+
+
 def test_animation_rejects_bad_arguments():
     with pytest.raises(ValueError, match="shape"):
         animation.animate_flight(np.zeros((5, 3)))

@@ -14,12 +14,21 @@ kernel. jupyter_client starts that kernel with the interpreter running the tests
 ``test_lesson_kernel_is_the_test_interpreter`` checks it. Every notebook ends with an ``assert``
 on the claim it teaches, so a run that completes is a run whose claims held.
 
+"Your turn" exercises follow one convention (lessons/README.md): a code cell tagged ``your-turn`` in
+which the answer is ``...``, then a cell tagged ``check``, then a markdown cell tagged ``solution`` with
+the answer in a ``python`` code block. The committed check prints ``not attempted yet``. During the
+fast-mode run each check is also probed where it stands in the notebook: with a wrong answer
+(:data:`WRONG_ANSWERS`) it must raise ``AssertionError``, with the solution it must print ``correct``;
+then the unedited exercise cell runs again and the notebook continues. So every check is shown to
+tell a right answer from a wrong one, and the notebook as committed still runs.
+
 ``lessons/homework/`` is not a lesson folder: its notebooks are built and checked elsewhere.
 Run only the executions with ``bash scripts/test.sh -m notebook``; skip them with ``-m "not notebook"``.
 """
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -38,6 +47,17 @@ KERNEL = "python3"
 PAIRING = "ipynb,py:percent"
 CELL_TIMEOUT = 300  # s per cell; in fast mode the slowest cell takes a few seconds
 
+YOUR_TURN, CHECK, SOLUTION = "your-turn", "check", "solution"
+NOT_ATTEMPTED, CORRECT = "not attempted yet", "correct"
+#: A plausible wrong answer for each exercise, in notebook order: the check must reject it.
+WRONG_ANSWERS: dict[str, list[str]] = {
+    "04_spiral": [
+        # the difference of the squares taken as 2 O d per pair instead of 4 O d
+        "yaw_rotor_difference = (model.model.params.k * model.model.params.rho * model.model.params.A"
+        " * scenario.values['spiral_angular_rate'][0] / (2 * model.model.hover_speed * model.model.params.eps))",
+    ],
+}
+
 
 def _client(nb: nbformat.NotebookNode, monkeypatch) -> NotebookClient:
     monkeypatch.setenv("CONTRACTIVE_MPC_FAST", "1")  # inherited by the kernel process
@@ -47,6 +67,56 @@ def _client(nb: nbformat.NotebookNode, monkeypatch) -> NotebookClient:
 
 def _execute(nb: nbformat.NotebookNode, monkeypatch) -> nbformat.NotebookNode:
     return _client(nb, monkeypatch).execute()
+
+
+def _tags(cell) -> list[str]:
+    return cell.get("metadata", {}).get("tags", [])
+
+
+def _exercises(nb: nbformat.NotebookNode) -> list[dict]:
+    """The exercises of a lesson: indices of the your-turn and check cells, and the solution code."""
+    found = []
+    for i, cell in enumerate(nb.cells):
+        if YOUR_TURN not in _tags(cell):
+            continue
+        assert cell.cell_type == "code" and "= ..." in cell.source, f"cell {i}: a your-turn cell assigns `...`"
+        check, solution = nb.cells[i + 1], nb.cells[i + 2]
+        assert check.cell_type == "code" and CHECK in _tags(check), f"cell {i + 1}: a check follows a your-turn cell"
+        assert solution.cell_type == "markdown" and SOLUTION in _tags(solution), \
+            f"cell {i + 2}: a solution (markdown, tagged solution) follows the check"
+        code = re.findall(r"```python\n(.*?)```", solution.source, flags=re.DOTALL)
+        assert len(code) == 1, f"cell {i + 2}: the solution holds one python code block"
+        found.append({"your_turn": i, "check": i + 1, "solution": code[0]})
+    return found
+
+
+def _text(cell) -> str:
+    return "".join(o.get("text", "") for o in cell.outputs if o.output_type == "stream")
+
+
+def _with_probes(nb: nbformat.NotebookNode, wrong: list[str]) -> tuple[nbformat.NotebookNode, list[dict]]:
+    """The notebook with each check probed right after it: wrong answer, solution, then the exercise again."""
+    exercises = _exercises(nb)
+    assert len(wrong) == len(exercises), f"{len(exercises)} exercises, {len(wrong)} wrong answers in WRONG_ANSWERS"
+    cells, probes = [], []
+    by_check = {ex["check"]: (ex, bad) for ex, bad in zip(exercises, wrong, strict=True)}
+    for i, cell in enumerate(nb.cells):
+        cells.append(cell)
+        if i not in by_check:
+            continue
+        ex, bad = by_check[i]
+        check_src, exercise_src = cell.source, nb.cells[ex["your_turn"]].source
+        probe = {"committed": len(cells) - 1}
+        cells.append(nbformat.v4.new_code_cell(bad))
+        cells.append(nbformat.v4.new_code_cell(check_src, metadata={"tags": ["raises-exception"]}))
+        probe["wrong"] = len(cells) - 1
+        cells.append(nbformat.v4.new_code_cell(ex["solution"]))
+        cells.append(nbformat.v4.new_code_cell(check_src))
+        probe["solution"] = len(cells) - 1
+        cells.append(nbformat.v4.new_code_cell(exercise_src))  # back to the unedited exercise
+        probes.append(probe)
+    probed = nbformat.from_dict({**nb, "cells": cells})
+    return probed, probes
 
 
 def test_there_are_lessons():
@@ -99,7 +169,24 @@ def test_lesson_kernel_is_the_test_interpreter(monkeypatch):
     assert lines == [sys.executable, "True"], out
 
 
+@pytest.mark.parametrize("path", LESSONS, ids=[p.name for p in LESSONS])
+def test_exercises_follow_the_convention(path):
+    nb = nbformat.read(path, as_version=4)
+    exercises = _exercises(nb)
+    assert len(WRONG_ANSWERS.get(path.stem, [])) == len(exercises), "one wrong answer per exercise in WRONG_ANSWERS"
+    for ex in exercises:
+        assert NOT_ATTEMPTED in nb.cells[ex["check"]].source and CORRECT in nb.cells[ex["check"]].source
+
+
 @pytest.mark.notebook
 @pytest.mark.parametrize("path", LESSONS, ids=[p.name for p in LESSONS])
 def test_lesson_runs_in_fast_mode(path, monkeypatch):
-    _execute(nbformat.read(path, as_version=4), monkeypatch)
+    """The lesson as committed runs; each of its checks rejects a wrong answer and accepts the solution."""
+    nb, probes = _with_probes(nbformat.read(path, as_version=4), WRONG_ANSWERS.get(path.stem, []))
+    done = _execute(nb, monkeypatch)
+    for probe in probes:
+        committed, wrong, solved = (done.cells[probe[key]] for key in ("committed", "wrong", "solution"))
+        assert _text(committed).startswith(NOT_ATTEMPTED), _text(committed)
+        errors = [o for o in wrong.outputs if o.output_type == "error"]
+        assert errors and errors[0].ename == "AssertionError", f"the check accepted a wrong answer: {wrong.outputs}"
+        assert _text(solved).startswith(CORRECT), f"the check rejected the solution: {solved.outputs}"
