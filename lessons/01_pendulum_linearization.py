@@ -159,6 +159,42 @@ print(f"max |A - A_fd| = {a_err:.1e},  max |B - B_fd| = {b_err:.1e}")
 assert a_err < 1e-7 and b_err < 1e-7
 
 # %% [markdown]
+# ### Your turn: the continuous Jacobian at a swinging state
+#
+# The state `x1` $= (\theta, \omega) = (1.0, -0.5)$ is not an equilibrium, but the Jacobian of the
+# right-hand side $f$ is still the matrix $A_c$ written above, evaluated at `x1`. Write it down by hand
+# as a $2 \times 2$ array (use `p.g`, `p.length`, `p.mass`, `p.damping`), replacing `...`; the check
+# compares it with finite differences of `pendulum.f` and then shows how far $I + T_s A_c$ is from the
+# exact discrete $A$ at this state.
+
+# %% tags=["your-turn"]
+A_c_swing = ...  # d f / d x at x1, u1: a (2, 2) array
+
+# %% tags=["check"]
+if A_c_swing is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    h = 1e-6
+    A_c_fd = np.column_stack([(pendulum.f(x1 + h * e, u1) - pendulum.f(x1 - h * e, u1)) / (2 * h) for e in np.eye(2)])
+    assert np.shape(A_c_swing) == (2, 2), f"expected a (2, 2) array, got shape {np.shape(A_c_swing)}"
+    assert np.allclose(A_c_swing, A_c_fd, atol=1e-6), (
+        f"not quite: finite differences of f give\n{A_c_fd}\n(at which angle did you evaluate the cosine?)")
+    print(f"correct: A_c(x1) =\n{A_c_fd}\nmax |A - (I + Ts A_c(x1))| = "
+          f"{np.abs(lin1.A[0] - np.eye(2) - Ts * A_c_fd).max():.1e}, of the order of Ts^2 = {Ts**2:g}")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# Only the gravity term depends on the state nonlinearly; its derivative is taken at $\theta = 1.0$:
+#
+# ```python
+# A_c_swing = np.array([[0.0, 1.0],
+#                       [-p.g / p.length * np.cos(x1[0]), -p.damping / (p.mass * p.length**2)]])
+# ```
+#
+# </details>
+
+# %% [markdown]
 # ## 2. One step of problem (14)
 #
 # The cost (12) over a horizon of $N$ steps, with $\tilde x = x - x^{\mathrm{ref}}$ and

@@ -156,6 +156,48 @@ with plotting.style():
     plt.show()
 
 # %% [markdown]
+# ### Your turn: $P$ is a cost-to-go
+#
+# The closed-loop form of the DARE says that $x^T P x$ is the cost of the stabilized tail: start the
+# LTV model at $x_0$, apply $u_j = K x_j$ forever, and add up the stage costs with the weights the
+# equation contains,
+#
+# $$x_0^T P\, x_0 = \sum_{j \ge 0} x_j^T \left(Q + \varepsilon I + K^T R K\right) x_j,
+#   \qquad x_{j+1} = (A + BK)\, x_j,\quad \varepsilon = 10 .$$
+#
+# Check it numerically for a 1 m height error, $x_0 = e_h$ (`x_start` below): run the recursion for a
+# few hundred steps (the spectral radius printed above tells you how many are enough) and store the
+# sum in `tail_cost`, replacing `...`.
+
+# %% tags=["your-turn"]
+x_start = np.zeros(quad.nx)
+x_start[2] = 1.0  # 1 m above the reference
+tail_cost = ...  # the sum above, truncated after enough steps
+
+# %% tags=["check"]
+if tail_cost is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    expected = x_start @ P @ x_start
+    assert np.isclose(tail_cost, expected, rtol=1e-6), (
+        f"not quite: {float(tail_cost):.6g} against x0^T P x0 = {expected:.6g} (are all three weights in the sum, "
+        "and enough steps?)")
+    print(f"correct: the tail cost is x0^T P x0 = {expected:.4f}, the terminal cost (12) of a 1 m height error")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# ```python
+# W = Q + 10.0 * np.eye(quad.nx) + K.T @ R @ K
+# x_j, tail_cost = x_start.copy(), 0.0
+# for _ in range(300):          # |lambda(A + BK)| <= 0.93: 0.93^600 ~ 1e-19
+#     tail_cost += x_j @ W @ x_j
+#     x_j = A_cl @ x_j
+# ```
+#
+# </details>
+
+# %% [markdown]
 # ## Why the regularization $\varepsilon I$
 #
 # $Q$ of (23) puts zero weight on $v$, $\phi$, $\psi$ and $q$. The yaw $\psi$ is an undamped integrator

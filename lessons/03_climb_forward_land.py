@@ -150,6 +150,45 @@ with plotting.style():
     plt.show()
 
 # %% [markdown]
+# ### Your turn: which rotor does what
+#
+# Each rotor enters (45) through $\Omega_i^2$: in the thrust, $\dot w = \dots - \frac{b}{m}\sum_i \Omega_i^2$
+# ($w$ points down), and in the three torque rows, for example
+# $\dot p = \dots + \frac{d b \sqrt 2}{2 I_x}\left(-\Omega_0^2 - \Omega_1^2 + \Omega_2^2 + \Omega_3^2\right)$.
+# For each motion, give the sign ($+1$ or $-1$) with which each $\Omega_i^2$ pushes it *up*: the height $h$,
+# the roll $\phi$, the pitch $\theta$ and the yaw $\psi$. Replace `...` by a dictionary of four lists of
+# four signs, in the order of the rotors.
+
+# %% tags=["your-turn"]
+rotor_signs = ...  # {"height": [s0, s1, s2, s3], "roll": [...], "pitch": [...], "yaw": [...]}
+
+# %% tags=["check"]
+if rotor_signs is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    x_hover, u_hover = quad.equilibrium_state(), quad.equilibrium_input()
+    lin_hover = cm.linearize(model, np.vstack([x_hover, x_hover]), u_hover[None, :], np.zeros((1, quad.nd)))
+    rows = {"height": 2, "roll": 6, "pitch": 7, "yaw": 8}  # h, phi, theta, psi in x (43)
+    for motion, row in rows.items():
+        expected = np.sign(lin_hover.B_u[0][row]).astype(int)  # how one step of each rotor moves the state
+        given = np.asarray(rotor_signs.get(motion, ()))
+        assert given.shape == (4,) and np.array_equal(np.sign(given), expected), (
+            f"not quite: {motion} {list(given)}; read the {motion} row of (45) again (h = -z, w points down)")
+    print("correct: to accelerate north the vehicle pitches nose down (theta < 0, since u' = -g sin(theta) + ...), "
+          "so the controller speeds up the rear rotors 1 and 2 and slows the front rotors 0 and 3")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# The thrust raises $h$ with every rotor; the torque rows of (45) give the others directly:
+#
+# ```python
+# rotor_signs = {"height": [1, 1, 1, 1], "roll": [-1, -1, 1, 1], "pitch": [1, -1, -1, 1], "yaw": [1, -1, 1, -1]}
+# ```
+#
+# </details>
+
+# %% [markdown]
 # ## Fig. 2(c): the cost and its bound
 #
 # $\mathcal J(k)$ stays below $\mathcal J_0(k)$ at every step: that is (15). The right panel shows the
@@ -217,9 +256,9 @@ assert all(r.completed for r in runs.values())
 # 1. $\mathcal J_0(k)$ is the cost of the warm start (16). Why is it always *attainable* by the
 #    problem (22) at the first inner iteration, and what does that imply for the multiplier of (15)?
 #    (Lesson 6 measures it.)
-# 2. In Fig. 2(b) the four rotor speeds move together most of the time. Which combination of
-#    $\Omega_i^2$ changes the height, and which ones tilt the vehicle to move north or to reject an
-#    east gust? Read them off the rows of (45).
+# 2. In Fig. 2(b) the four rotor speeds move together most of the time. With the signs of the exercise,
+#    which rotors must differ to reject an east gust, and in which direction does the vehicle tilt?
+#    Why are these differences so much smaller than the common change that climbs and lands?
 # 3. In Fig. 2(d), compare the error of each axis across horizons with its weight in (23). Which axis
 #    profits from a longer horizon, and which one does not? Why might a longer horizon not help when
 #    the disturbance estimate is "the last measured wind, held over the horizon" (footnote 1)?

@@ -199,6 +199,42 @@ print("max |u*(22) - u*(17)| =", np.abs(with_21.u - without_21.u).max().round(4)
 # Problem (17) finds a slightly lower $\mathcal J$, but its worst-case cost exceeds
 # $\mathcal J^\Delta_0$: (21) is what keeps the robust problem from taking it.
 #
+# ### Your turn: what the decision $\tilde{\mathbf u} = 0$ costs
+#
+# The argument at the top of the lesson says that $\tilde{\mathbf u} = 0$, i.e. applying the warm start
+# `u0` itself, costs exactly $\mathcal J_0(k)$ and $\mathcal J^\Delta_0(k)$, so both contractive
+# constraints hold there with equality. Verify it at step $k$: evaluate (12) and the worst-case cost on
+# the trajectory that $\tilde{\mathbf u} = 0$ predicts. `lin.x` is that trajectory, and `cm.trajectory_cost`
+# and `tube.ctrl.worst_case_cost` (used above) evaluate the two costs; the terminal weight is `tube.ctrl.P`.
+# Replace `...` by the pair `(J, J_delta)`.
+
+# %% tags=["your-turn"]
+zero_decision_costs = ...  # (J, J_delta) of the decision du = 0 at step k
+
+# %% tags=["check"]
+if zero_decision_costs is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    J_zero, J_delta_zero = zero_decision_costs
+    assert np.isclose(J_zero, with_21.J0, rtol=1e-6), f"not quite: J = {J_zero:.6g}, but J0(k) = {with_21.J0:.6g}"
+    assert np.isclose(J_delta_zero, with_21.J0_delta, rtol=1e-6), \
+        f"not quite: J_delta = {J_delta_zero:.6g}, but J0_delta(k) = {with_21.J0_delta:.6g}"
+    print(f"correct: du = 0 costs J0 = {J_zero:.4f} and J0_delta = {J_delta_zero:.4f}; it is feasible for (22), "
+          "with both contractive constraints holding with equality")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# The linearization is taken along the prediction of `u0`, so $\tilde{\mathbf u} = 0$ predicts `lin.x` under `u0`:
+#
+# ```python
+# zero_decision_costs = (cm.trajectory_cost(lin.x, u0, x_ref, u_ref, Q, R, tube.ctrl.P),
+#                        tube.ctrl.worst_case_cost(lin.x, u0, x_ref, u_ref, width))
+# ```
+#
+# </details>
+
+# %% [markdown]
 # ### And (15) in the iterated problem
 #
 # In Algorithm 2 the bounds $\mathcal J_0(k)$ and $\mathcal J_0^\Delta(k)$ are those of the time instant,

@@ -90,6 +90,39 @@ rho_d = b + np.abs(lin.d)
 assert np.allclose(width, cm.algorithms.outer_tube(lin, ctrl.remainder, rho_d))   # the recursion above
 
 # %% [markdown]
+# ### Your turn: the first step of the recursion
+#
+# Start the recursion by hand. With $w_0 = 0$ the first step is
+# $w_1 = |B_{d,0}|\,\rho_{d,0} + r(0, \rho_{d,0})$: the wind box pushed through one step of the LTV
+# model, plus the remainder of a box that has width only in the disturbance. `lin.B_d[0]` is
+# $B_{d,0}$, `rho_d[0]` is $\rho_{d,0}$, and `ctrl.remainder.bound(dz)` is $r$ for a box of half-widths
+# `dz` $= (\delta x, \delta u, \delta d)$, stacked in that order ($n_x + n_u + n_d = 12 + 4 + 3$ entries).
+# Replace `...` by $w_1$, an array of 12 half-widths.
+
+# %% tags=["your-turn"]
+w_1 = ...  # half-widths of the tube at stage i = 1, shape (12,)
+
+# %% tags=["check"]
+if w_1 is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    assert np.shape(w_1) == (model.nx,), f"expected 12 half-widths, got shape {np.shape(w_1)}"
+    assert np.allclose(w_1, width[1], rtol=1e-9, atol=1e-15), (
+        f"not quite: the tube has w_1 =\n{width[1]}\n(the remainder of the disturbance box is small at i = 1, but it is part of the recursion)")
+    share = ctrl.remainder.bound(np.concatenate([np.zeros(model.nx + model.nu), rho_d[0]])) / np.where(w_1 > 0, w_1, 1)
+    print(f"correct: w_1 is the wind term plus the remainder; the remainder is at most {share.max():.1e} of it")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# ```python
+# w_1 = (np.abs(lin.B_d[0]) @ rho_d[0]
+#        + ctrl.remainder.bound(np.concatenate([np.zeros(model.nx), np.zeros(model.nu), rho_d[0]])))
+# ```
+#
+# </details>
+
+# %% [markdown]
 # ## Monte Carlo
 #
 # 200 winds drawn uniformly in the box $[-b, b]^{3}$ at every stage, and 200 drawn at its vertices

@@ -130,6 +130,44 @@ with plotting.style():
     plt.show()
 
 # %% [markdown]
+# ### Your turn: how many passes does the stopping rule take?
+#
+# The runs above use $\epsilon = 10^{-8}$ to show the convergence. `IteratedRobustNMPC` stops much
+# earlier, at its default tolerance `robust.tolerance` (printed at the top, in rad/s). From the printed
+# $\|\mathbf u^{*,q} - \mathbf u^{*,q-1}\|_\infty$ of the *plain* iteration at state (b), how many passes
+# (the first one included) would Algorithm 2 make with that tolerance before Step 6 stops it? Replace
+# `...` by the number, or by an expression that computes it from `results`.
+
+# %% tags=["your-turn"]
+passes_needed = ...  # an integer: passes of the plain iteration at state (b) with tolerance robust.tolerance
+
+# %% tags=["check"]
+if passes_needed is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    x_b, x_ref_b, u_ref_b, d_b, _ = cases["(b) tilted, moving"]
+    plain.reset()
+    stopped = cm.iterate(plain, x_b, x_ref_b, u_ref_b, d_b, max_iterations=10, tolerance=robust.tolerance)
+    assert passes_needed == stopped.iterations, (
+        f"not quite: {passes_needed!r}; Step 6 stops after the first pass whose step is <= {robust.tolerance} rad/s, "
+        "and that pass counts")
+    print(f"correct: {stopped.iterations} passes, the last step {stopped.iteration_steps[-1]:.1e} rad/s; "
+          f"IteratedRobustNMPC stops at max_iterations = {robust.max_iterations} whatever the step (Sec. 5.3: "
+          "at most three iterations)")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# The pass $q$ (counting from 1) that stops is the first whose step is at most the tolerance:
+#
+# ```python
+# steps_b = np.array(results["(b) tilted, moving", "plain"].iteration_steps)
+# passes_needed = 1 + int(np.argmax(steps_b <= robust.tolerance))
+# ```
+#
+# </details>
+
+# %% [markdown]
 # ## Reading the plots
 #
 # Where the two curves coincide (one hides the other), no contractive constraint is active and (22)
@@ -168,8 +206,8 @@ for (case, name), res in results.items():
 # ## Questions
 #
 # 1. Estimate the convergence factor of the plain iteration at each state from the ratios printed
-#    above. How many iterations would the package's default tolerance (printed at the top) need, and
-#    how does that compare with "a maximum of three iterations" in Sec. 5.3?
+#    above. With the number of passes of the exercise, how small would the tolerance have to be for
+#    the loop to exceed "a maximum of three iterations" (Sec. 5.3) at each state?
 # 2. At state (c) the robust iteration behaves differently from the plain one. Using the printed
 #    `J^q - J^(q-1)` and `active`, explain why, with the paragraph on which $\mathcal J_0$ bounds
 #    iteration $q$.

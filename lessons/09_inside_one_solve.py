@@ -85,6 +85,46 @@ for name, d0, d1, d2 in zip(("P", "q", "A", "b"), *samples, strict=True):
     assert second <= 1e-9 * (1 + np.max(np.abs(d0)))
 
 # %% [markdown]
+# ### Your turn: which parameters reach the constraint matrix $A$?
+#
+# `plain.problem.parameters()` lists the nine Parameters of problem (14): the cost offsets `e_x`, `e_u`
+# and `L_P_e_N`, the terminal factor `L_P`, the LTV model `A`, `B_u` and its residual `c` of (9), and the
+# input bounds `du_lower`, `du_upper`. Predict from (9)-(12) which of them change the matrix $A$ of the
+# cone program (the others can only move $q$ or $b$), and replace `...` by the set of their names. The
+# check moves each Parameter and looks.
+
+# %% tags=["your-turn"]
+constraint_matrix_parameters = ...  # a set of Parameter names, e.g. {"e_x"}
+
+# %% tags=["check"]
+if constraint_matrix_parameters is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    A_base, measured = solver_data(plain.problem)[2], set()
+    for parameter in plain.problem.parameters():
+        saved = parameter.value.copy()
+        parameter.value = saved + np.random.default_rng(1).normal(size=saved.shape)
+        if np.max(np.abs(solver_data(plain.problem)[2] - A_base)) > 0:
+            measured.add(parameter.name())
+        parameter.value = saved
+    assert set(constraint_matrix_parameters) == measured, (
+        f"not quite: {sorted(set(constraint_matrix_parameters))}; which Parameters multiply a variable in (9) or in the cost?")
+    print(f"correct: {sorted(measured)} multiply variables; every other Parameter enters q or b only")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# `A` and `B_u` multiply $\tilde x_i$ and $\tilde u_i$ in the rows of (9), and `L_P` multiplies
+# $\tilde x_N$ in the terminal residual $L_P \tilde x_N + L_P e_N$; the offsets, the residual `c` and the
+# bounds are constants:
+#
+# ```python
+# constraint_matrix_parameters = {"A", "B_u", "L_P"}
+# ```
+#
+# </details>
+
+# %% [markdown]
 # Only $b$ moves with `e_x`: cvxpy gives the weighted residual $L_Q(\tilde x_i + e_{x,i})$ an auxiliary
 # variable of its own, defined by an equality row, so the offset lands on the right-hand side; $A$ moves
 # with $A_{k+i|k}, B_{k+i|k}$ and $L_P$. In every case the map is affine, so a solve needs only: gather the
@@ -172,8 +212,9 @@ assert gap < 1e-5
 #
 # ## Questions
 #
-# 1. Which parameters of `PlainNMPC` change $A$ in the cone program, and which change only $q$ or $b$?
-#    Predict it from (9)-(12), then check with the second-difference test above.
+# 1. `L_Q` is not a Parameter of `PlainNMPC`, while `L_P` is. Why does the package need to change
+#    the terminal factor between instants but not the stage factor, and what would making `L_Q` a
+#    Parameter cost in the compiled problem (exercise above)?
 # 2. Show that $\lambda = \mu / (2\sqrt{\mathcal J_0})$: write the KKT stationarity condition of
 #    $\min \mathcal J$ s.t. $\mathcal J \le \mathcal J_0$ and of the cone form, and compare.
 # 3. Why can `ClarabelProgram` keep one solver and only update its numbers, while a problem whose

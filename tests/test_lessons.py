@@ -51,6 +51,25 @@ YOUR_TURN, CHECK, SOLUTION = "your-turn", "check", "solution"
 NOT_ATTEMPTED, CORRECT = "not attempted yet", "correct"
 #: A plausible wrong answer for each exercise, in notebook order: the check must reject it.
 WRONG_ANSWERS: dict[str, list[str]] = {
+    "01_pendulum_linearization": ["A_c_swing = A_c"],  # the Jacobian at the equilibrium theta* = 0.5, not at x1
+    "02_terminal_weight": [  # the tail cost without epsilon I
+        "tail_cost = sum(x @ (Q + K.T @ R @ K) @ x for x in"
+        " (np.linalg.matrix_power(A_cl, j) @ x_start for j in range(300)))",
+    ],
+    "03_climb_forward_land": [  # roll and pitch swapped
+        'rotor_signs = {"height": [1, 1, 1, 1], "roll": [1, -1, -1, 1], "pitch": [-1, -1, 1, 1],'
+        ' "yaw": [1, -1, 1, -1]}',
+    ],
+    "06_contractive_constraint": [  # the costs of the reference inputs instead of the warm start
+        "zero_decision_costs = (cm.trajectory_cost(lin.x, u_ref, x_ref, u_ref, Q, R, tube.ctrl.P),"
+        " tube.ctrl.worst_case_cost(lin.x, u_ref, x_ref, u_ref, width))",
+    ],
+    "07_outer_tube": ["w_1 = np.abs(lin.B_d[0]) @ rho_d[0]"],  # the remainder left out
+    "08_inner_iterations": [  # the stopping pass not counted
+        "passes_needed = int(np.argmax(np.array(results['(b) tilted, moving', 'plain'].iteration_steps)"
+        " <= robust.tolerance))",
+    ],
+    "09_inside_one_solve": ['constraint_matrix_parameters = {"A", "B_u"}'],  # L_P forgotten
     "04_spiral": [
         # the difference of the squares taken as 2 O d per pair instead of 4 O d
         "yaw_rotor_difference = (model.model.params.k * model.model.params.rho * model.model.params.A"
