@@ -137,11 +137,100 @@ with plotting.style():
 # three second-order cone programs per step instead of one quadratic program. Whether a larger $N$
 # helps depends on the axis; compare the per-axis RMS columns with the weights of (23).
 
+# %% [markdown]
+# ## Explore: horizon, wind and terminal weight
+#
+# The comparison above fixes three choices the paper makes or leaves open: the horizon $N = 3$, the
+# wind bound $b = 1$ N of Sec. 5.1, and the terminal weight $P$, here the DARE solution with
+# $Q + \varepsilon I$ and $\varepsilon = 10$ (`cost.DARE_REGULARIZATION`, lesson 2). `compare_at` flies both
+# controllers with other values: the wind of the same seed scaled to the bound $b$ (and the robust
+# controller told that bound), and $P$ computed at hover with the chosen $\varepsilon$ and passed as
+# `terminal=` (a fixed matrix; the yaw reference of Sec. 5.1 is 0, so hover at heading 0 is the
+# equilibrium the default would use). Runs are cached, so going back to a setting is free.
+#
+# Before you move the sliders, predict: at which $N$ does plain NMPC stop profiting from a longer
+# horizon? Does a stronger wind hurt the iterated controller more or less than the plain one? And
+# what happens to both below $\varepsilon = 1$?
+
+# %%
+import functools
+
+import ipywidgets as widgets
+from IPython.display import display
+
+from contractive_mpc import cost
+
+x_hover, u_hover = model.model.equilibrium_state(), model.model.equilibrium_input()
+lin_hover = cm.linearize(model, np.vstack([x_hover, x_hover]), u_hover[None, :], np.zeros((1, model.model.nd)))
+explore_steps = settings.steps(scenario.n_steps, 40)      # the whole maneuver, or 4 s in fast mode
+
+
+@functools.lru_cache(maxsize=64)
+def fly(name, N, wind_bound, epsilon):
+    """One closed loop of the comparison with the given settings (cached)."""
+    windy = climb_forward_land(seed=0, wind_amplitude=wind_bound)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # a weak P may make the Riccati solver warn
+        P = cm.terminal_weight(lin_hover.A[0], lin_hover.B_u[0], windy.Q, windy.R, regularization=epsilon)
+    extra = {"wind_bound": wind_bound} if name == "iterated" else {}
+    ctrl = cm.ALGORITHMS[name](model, windy.Q, windy.R, horizon=N, terminal=P, **extra)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # a run that blows up stops early, with .error set
+        return simulate(ctrl, windy, n_steps=explore_steps)
+
+
+def compare_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION):
+    """Fly iterated robust and plain NMPC with these settings; plot the position errors, print a table."""
+    flown = {name: fly(name, int(N), float(wind_bound), float(epsilon)) for name in ("iterated", "plain")}
+    with plotting.style():
+        fig, ax = plt.subplots(figsize=(8, 3.4))
+        for name, r in flown.items():
+            plotting.plot_position_errors(ax, r, **plotting.algorithm_style(name, label=f"{name}, N = {int(N)}"))
+        ax.set_title(f"N = {int(N)}, wind bound {wind_bound:g} N, epsilon = {epsilon:.3g}")
+        ax.legend(loc="upper left", fontsize=9)
+        plt.show()
+    print(f"{'controller':<10} {'steps':>6} {'RMS |p|':>8} {'max |p|':>8} {'median step':>12} {'fallbacks':>9}  error")
+    for name, r in flown.items():
+        s = r.summary()
+        print(f"{name:<10} {s['n_steps']:6d} {s['rms_position_error']:8.3f} {s['max_position_error']:8.3f} "
+              f"{1e3 * s['solve_time_median']:9.1f} ms {s['fallback_count']:9d}  {r.error or 'none'}")
+    return flown
+
+
+explored = compare_at()    # the default settings: the same as the comparison above, over the first steps in fast mode
+
+# %% [markdown]
+# The sliders below call `compare_at` again when you release them (in a running kernel; a notebook
+# viewer without a kernel shows only the cell above).
+
+# %%
+controls = {
+    "N": widgets.IntSlider(value=3, min=2, max=10, description="horizon N", continuous_update=False),
+    "wind_bound": widgets.FloatSlider(value=1.0, min=0.1, max=2.0, step=0.1, description="wind [N]",
+                                      continuous_update=False),
+    "epsilon": widgets.FloatLogSlider(value=cost.DARE_REGULARIZATION, base=10, min=-6, max=2, step=0.5,
+                                      description="epsilon", readout_format=".1e", continuous_update=False),
+}
+explore_output = widgets.Output()
+explore_history = []   # the runs of every setting explored with the sliders, newest last
+
+
+def on_change(_change):
+    with explore_output:   # an error inside is shown in the output area
+        explore_output.clear_output(wait=True)
+        explore_history.append(compare_at(**{name: control.value for name, control in controls.items()}))
+
+
+for control in controls.values():
+    control.observe(on_change, names="value")
+display(widgets.VBox([*controls.values(), explore_output]))
+
 # %%
 assert all(r.completed and r.fallback_count == 0 for r in runs.values())
 assert all(rms_total[key] < 1.0 for key in runs)
 assert runs["iterated", 3].iterations.mean() > 1.0          # it does iterate
 assert median["iterated", 3] > median["plain", 3]           # ... and pays for it
+assert all(r.completed and r.fallback_count == 0 for r in explored.values())   # the explorer's default runs
 
 # %% [markdown]
 # ## Questions

@@ -86,6 +86,19 @@ def _client(nb: nbformat.NotebookNode, monkeypatch) -> NotebookClient:
 
 def _execute(nb: nbformat.NotebookNode, monkeypatch) -> nbformat.NotebookNode:
     return _client(nb, monkeypatch).execute()
+#: Code run at the end of a lesson with widgets: it moves every control, as a student would, so each
+#: callback runs once headless, and checks that the callbacks produced their runs (an error inside an
+#: ``ipywidgets.Output`` is printed there, not raised, hence the count).
+WIDGET_PROBES: dict[str, str] = {
+    "05_comparison": """
+before = len(explore_history)
+for name, value in {"N": 4, "wind_bound": 0.5, "epsilon": 1.0}.items():
+    controls[name].value = value
+assert len(explore_history) == before + 3, "a slider callback failed"
+latest = explore_history[-1]
+assert latest["plain"].horizon == 4 and latest["plain"].n_steps > 0 and latest["iterated"].n_steps > 0
+""",
+}
 
 
 def _tags(cell) -> list[str]:
@@ -113,8 +126,10 @@ def _text(cell) -> str:
     return "".join(o.get("text", "") for o in cell.outputs if o.output_type == "stream")
 
 
-def _with_probes(nb: nbformat.NotebookNode, wrong: list[str]) -> tuple[nbformat.NotebookNode, list[dict]]:
-    """The notebook with each check probed right after it: wrong answer, solution, then the exercise again."""
+def _with_probes(nb: nbformat.NotebookNode, wrong: list[str],
+                 probe_widgets: str = "") -> tuple[nbformat.NotebookNode, list[dict]]:
+    """The notebook with each check probed right after it (wrong answer, solution, then the exercise
+    again) and the widget probe, if any, at the end."""
     exercises = _exercises(nb)
     assert len(wrong) == len(exercises), f"{len(exercises)} exercises, {len(wrong)} wrong answers in WRONG_ANSWERS"
     cells, probes = [], []
@@ -134,6 +149,8 @@ def _with_probes(nb: nbformat.NotebookNode, wrong: list[str]) -> tuple[nbformat.
         probe["solution"] = len(cells) - 1
         cells.append(nbformat.v4.new_code_cell(exercise_src))  # back to the unedited exercise
         probes.append(probe)
+    if probe_widgets:
+        cells.append(nbformat.v4.new_code_cell(probe_widgets))
     probed = nbformat.from_dict({**nb, "cells": cells})
     return probed, probes
 
@@ -200,8 +217,10 @@ def test_exercises_follow_the_convention(path):
 @pytest.mark.notebook
 @pytest.mark.parametrize("path", LESSONS, ids=[p.name for p in LESSONS])
 def test_lesson_runs_in_fast_mode(path, monkeypatch):
-    """The lesson as committed runs; each of its checks rejects a wrong answer and accepts the solution."""
-    nb, probes = _with_probes(nbformat.read(path, as_version=4), WRONG_ANSWERS.get(path.stem, []))
+    """The lesson as committed runs; each of its checks rejects a wrong answer and accepts the solution;
+    its widgets' callbacks run."""
+    nb, probes = _with_probes(nbformat.read(path, as_version=4), WRONG_ANSWERS.get(path.stem, []),
+                              WIDGET_PROBES.get(path.stem, ""))
     done = _execute(nb, monkeypatch)
     for probe in probes:
         committed, wrong, solved = (done.cells[probe[key]] for key in ("committed", "wrong", "solution"))
