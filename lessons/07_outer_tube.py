@@ -153,6 +153,15 @@ for i in range(1, N + 1):
     print(f"{i} " + "".join(f"{tightness[i, j]:7.3f}" for j in moving))
 
 # %%
+from matplotlib.collections import LineCollection
+
+
+def draw_bundle(ax, t, trajectories, **line_kw):
+    """Draw many trajectories (the rows of `trajectories`) as one LineCollection: one artist, fast to draw."""
+    ax.add_collection(LineCollection([np.column_stack([t, y]) for y in trajectories], **line_kw))
+    ax.autoscale_view()
+
+
 t_pred = (k + np.arange(N + 1)) * scenario.Ts
 panels = [(0, "north $n$"), (1, "east $e$"), (2, "altitude $h$"), (3, "$u$"), (4, "$v$"), (5, "$w$")]
 with plotting.style():
@@ -161,7 +170,7 @@ with plotting.style():
         ax.fill_between(t_pred, -width[:, j], width[:, j], color=plotting.ALGORITHM_COLORS["tube"],
                         alpha=0.25, label="outer tube")
         for kind, color in (("uniform", "0.45"), ("vertices", "black")):
-            ax.plot(t_pred, deviation[kind][:, :, j].T, color=color, linewidth=0.4, alpha=0.4)
+            draw_bundle(ax, t_pred, deviation[kind][:, :, j], color=color, linewidth=0.4, alpha=0.4)
         unit = "m" if j < 3 else "m/s"
         ax.set_title(f"{label}: deviation from $x^r$ [{unit}]", fontsize=11)
     for ax in axes[1]:
@@ -194,7 +203,7 @@ with plotting.style():
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True)
     for ax, (j, label) in zip(axes, panels[:3], strict=True):
         ax.fill_between(t10, -width10[:, j], width10[:, j], color=plotting.ALGORITHM_COLORS["tube"], alpha=0.25)
-        ax.plot(t10, dev10[:, :, j].T, color="black", linewidth=0.4, alpha=0.4)
+        draw_bundle(ax, t10, dev10[:, :, j], color="black", linewidth=0.4, alpha=0.4)
         ax.set_title(f"{label}: deviation from $x^r$ [m], N = 10", fontsize=11)
         ax.set_xlabel("time $t$ [s]")
     plt.show()
@@ -219,11 +228,104 @@ for i in range(N):
 for j in (0, 2, 6, 7, 9):
     print(f"{names[j]:>6}: half-widths with a decision box {w_alt[:, j].round(3)}  vs. without {width[:, j].round(4)}")
 
+# %% [markdown]
+# ## Explore: horizon, wind bound and terminal weight
+#
+# The tube depends on the horizon $N$ (how many steps the recursion runs), on the wind bound $b$ (through
+# $\rho_d = b + |\hat d|$ and the remainder bound, whose envelope contains every wind up to $b$), and on
+# the plan it is taken along, which the terminal weight changes ($P$ from the DARE with $Q + \varepsilon I$,
+# lesson 2, passed as `terminal=`). `tube_at` recomputes the tube at the same state $x_k$ and tests it with
+# 100 winds at the vertices of $[-b, b]^3$; the wind estimate is the measured one scaled to the new bound.
+#
+# Predict first: how does the tube's final half-width in $n$ grow with $N$: linearly, quadratically,
+# faster? With $b$? Does the tightness (largest |deviation| / half-width) improve or worsen as the
+# tube grows?
+
+# %%
+import functools
+
+import ipywidgets as widgets
+from IPython.display import display
+
+from contractive_mpc import cost
+
+x_hover, u_hover = model.model.equilibrium_state(), model.model.equilibrium_input()
+lin_hover = cm.linearize(model, np.vstack([x_hover, x_hover]), u_hover[None, :], np.zeros((1, model.model.nd)))
+
+
+@functools.lru_cache(maxsize=64)
+def tube_and_draws(N, wind_bound, epsilon, n_draws=100):
+    """The tube at x_k for these settings, and the deviations of n_draws vertex winds (cached)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # a weak P may make the Riccati solver warn
+        P = cm.terminal_weight(lin_hover.A[0], lin_hover.B_u[0], Q, R, regularization=epsilon)
+    tube_ctrl = cm.TubeRobustNMPC(model, Q, R, horizon=N, wind_bound=wind_bound, terminal=P)
+    x_ref_N, u_ref_N = scenario.reference(scenario.Ts * (k + np.arange(N + 1)))
+    d_hat_N = np.tile(run.wind[k - 1] * wind_bound / b, (N, 1))      # the measured wind, scaled to the bound
+    plan_N = tube_ctrl.solve(x_k, x_ref_N, u_ref_N[:N], d_hat_N)
+    lin_N = cm.linearize_rollout(model, x_k, plan_N.u, d_hat_N)
+    draws = wind_bound * np.random.default_rng(1).choice([-1.0, 1.0], size=(n_draws, N, 3))
+    deviations = np.array([model.rollout(x_k, plan_N.u, w) for w in draws]) - lin_N.x
+    return tube_ctrl.tube(lin_N), deviations, plan_N
+
+
+def tube_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION):
+    """Recompute the tube at x_k; plot it with the Monte Carlo deviations of n, e, h; print the numbers."""
+    w, dev, plan_N = tube_and_draws(int(N), float(wind_bound), float(epsilon))
+    inside = np.all(np.abs(dev) <= w + 1e-12, axis=(1, 2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(w > 0, np.abs(dev).max(axis=0) / w, np.nan)
+    t_N = (k + np.arange(int(N) + 1)) * scenario.Ts
+    with plotting.style():
+        fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), sharex=True)
+        for ax, (j, label) in zip(axes, panels[:3], strict=True):
+            ax.fill_between(t_N, -w[:, j], w[:, j], color=plotting.ALGORITHM_COLORS["tube"], alpha=0.25)
+            draw_bundle(ax, t_N, dev[:, :, j], color="black", linewidth=0.4, alpha=0.4)
+            ax.set_title(f"{label} [m]", fontsize=11)
+            ax.set_xlabel("time $t$ [s]")
+        fig.suptitle(f"N = {int(N)}, wind bound {wind_bound:g} N, epsilon = {epsilon:.3g}")
+        plt.show()
+    print(f"plan: {plan_N.status}; {inside.mean():.0%} of {len(inside)} draws inside the tube; "
+          f"final half-widths n, e, h = {w[-1, :3].round(4)} m; "
+          f"largest |deviation| / half-width (positions, velocities) = {np.nanmax(ratio[1:, :6]):.3f}")
+    return inside, plan_N
+
+
+explored = tube_at()    # the default settings: the tube of the Monte Carlo section, with other draws
+
+# %% [markdown]
+# The sliders below call `tube_at` again when you release them (in a running kernel; a notebook viewer
+# without a kernel shows only the cell above). A new wind bound samples a new remainder bound, which
+# takes about a second.
+
+# %%
+controls = {
+    "N": widgets.IntSlider(value=3, min=1, max=15, description="horizon N", continuous_update=False),
+    "wind_bound": widgets.FloatSlider(value=1.0, min=0.1, max=2.0, step=0.1, description="wind [N]",
+                                      continuous_update=False),
+    "epsilon": widgets.FloatLogSlider(value=cost.DARE_REGULARIZATION, base=10, min=-6, max=2, step=0.5,
+                                      description="epsilon", readout_format=".1e", continuous_update=False),
+}
+explore_output = widgets.Output()
+explore_history = []   # (inside, plan) of every setting explored with the sliders, newest last
+
+
+def on_change(_change):
+    with explore_output:   # an error inside is shown in the output area
+        explore_output.clear_output(wait=True)
+        explore_history.append(tube_at(**{name: control.value for name, control in controls.items()}))
+
+
+for control in controls.values():
+    control.observe(on_change, names="value")
+display(widgets.VBox([*controls.values(), explore_output]))
+
 # %%
 for kind in winds:
     assert contained[kind].all(), f"{kind}: {np.count_nonzero(~contained[kind])} trajectories left the tube"
 assert contained10.all()
 assert plan.status in ("optimal", "optimal_inaccurate") and not plan.fallback
+assert explored[0].all() and not explored[1].fallback                  # the explorer's default setting
 
 # %% [markdown]
 # ## Questions

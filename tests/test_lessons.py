@@ -98,6 +98,14 @@ assert len(explore_history) == before + 3, "a slider callback failed"
 latest = explore_history[-1]
 assert latest["plain"].horizon == 4 and latest["plain"].n_steps > 0 and latest["iterated"].n_steps > 0
 """,
+    "07_outer_tube": """
+before = len(explore_history)
+for name, value in {"N": 5, "wind_bound": 0.5, "epsilon": 1.0}.items():
+    controls[name].value = value
+assert len(explore_history) == before + 3, "a slider callback failed"
+inside, plan_N = explore_history[-1]
+assert plan_N.u.shape[0] == 5 and len(inside) == 100
+""",
 }
 
 
