@@ -20,7 +20,9 @@ the answer in a ``python`` code block. The committed check prints ``not attempte
 fast-mode run each check is also probed where it stands in the notebook: with a wrong answer
 (:data:`WRONG_ANSWERS`) it must raise ``AssertionError``, with the solution it must print ``correct``;
 then the unedited exercise cell runs again and the notebook continues. So every check is shown to
-tell a right answer from a wrong one, and the notebook as committed still runs.
+tell a right answer from a wrong one, and the notebook as committed still runs. Lessons with sliders
+get :data:`WIDGET_PROBES` appended: it moves every control in the kernel, so each callback runs once
+headless.
 
 ``lessons/homework/`` is not a lesson folder: its notebooks are built and checked elsewhere.
 Run only the executions with ``bash scripts/test.sh -m notebook``; skip them with ``-m "not notebook"``.
@@ -28,6 +30,7 @@ Run only the executions with ``bash scripts/test.sh -m notebook``; skip them wit
 
 from __future__ import annotations
 
+import ast
 import re
 import sys
 from pathlib import Path
@@ -219,7 +222,18 @@ def test_exercises_follow_the_convention(path):
     exercises = _exercises(nb)
     assert len(WRONG_ANSWERS.get(path.stem, [])) == len(exercises), "one wrong answer per exercise in WRONG_ANSWERS"
     for ex in exercises:
-        assert NOT_ATTEMPTED in nb.cells[ex["check"]].source and CORRECT in nb.cells[ex["check"]].source
+        check = nb.cells[ex["check"]].source
+        assert all(f'"{message}' in check for message in (NOT_ATTEMPTED, CORRECT, "not quite")), \
+            f"cell {ex['check']}: a check prints the three messages of the convention"
+
+
+@pytest.mark.parametrize("path", LESSONS, ids=[p.name for p in LESSONS])
+def test_lesson_ends_with_its_claim_and_probes_its_widgets(path):
+    code = [cell.source for cell in nbformat.read(path, as_version=4).cells if cell.cell_type == "code"]
+    last = ast.parse(code[-1])
+    assert any(isinstance(node, ast.Assert) for node in ast.walk(last)), f"{path.name}: the last code cell asserts"
+    uses_widgets = any("ipywidgets" in source for source in code)
+    assert uses_widgets == (path.stem in WIDGET_PROBES), f"{path.name}: a lesson with widgets has a WIDGET_PROBES entry"
 
 
 @pytest.mark.notebook
