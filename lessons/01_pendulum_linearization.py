@@ -207,7 +207,7 @@ else:
 # once in cvxpy with `Parameter`s. Its decision variables are the deviations `dx`, `du` from the
 # *linearization trajectory*: the nonlinear prediction from $x_k$ under the warm start $u^0$ of (16)
 # (at the first instant, the reference input). The cost is measured from the *reference*
-# (decision 1 of `contractive_mpc/algorithms/plain.py`). We take $N = 10$ (1 s),
+# (`docs/design.md`, decision 1). We take $N = 10$ (1 s),
 # $Q = \mathrm{diag}(10, 1)$, $R = 0.1$; the terminal weight $P$ is the package's default (lesson 2
 # explains it). Start hanging at rest and ask for $\theta^{\mathrm{ref}} = 0.5$ rad, held by
 # $u^{\mathrm{ref}} = \tau^*$.

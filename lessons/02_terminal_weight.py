@@ -28,7 +28,7 @@
 #
 # $$Q = \mathrm{diag}(10, 1, 100, 10, 0, 10, 0, 10, 0, 10, 0, 10), \qquad R = \mathrm{diag}(0.1, 0.1, 0.1, 0.1).$$
 #
-# This lesson looks at $A$ of the quadcopter at hover, shows that (13) has no solution there, and
+# This lesson looks at $A$ of the quadcopter at hover, shows that (13) has no solution there, and shows
 # what the package does instead (`contractive_mpc/cost.py`).
 
 # %%

@@ -112,10 +112,10 @@ from IPython.display import HTML
 from contractive_mpc import animation
 
 with plotting.style():
-    fig, ax = plotting.new_figure(figsize=(6.4, 5.2), subplot_kw={"projection": "3d"})
+    fig, ax = plotting.new_figure(figsize=(5.8, 4.8), subplot_kw={"projection": "3d"})
     ax.plot([scenario.values["spiral_centre_east"][0]], [scenario.values["spiral_centre_north"][0]], [0.0],
             "k+", markersize=10)                    # the centre, on the ground
-anim = animation.animate_flight(result, ax=ax, max_frames=settings.steps(90, 20), title="Sec. 5.2: spiral descent")
+anim = animation.animate_flight(result, ax=ax, max_frames=settings.steps(60, 20), title="Sec. 5.2: spiral descent")
 print(f"{len(anim.frame_indices)} frames, one every {np.diff(anim.frame_indices).mean() * scenario.Ts:.1f} s of flight")
 HTML(anim.to_jshtml())
 

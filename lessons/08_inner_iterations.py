@@ -206,8 +206,9 @@ for (case, name), res in results.items():
 # ## Questions
 #
 # 1. Estimate the convergence factor of the plain iteration at each state from the ratios printed
-#    above. With the number of passes of the exercise, how small would the tolerance have to be for
-#    the loop to exceed "a maximum of three iterations" (Sec. 5.3) at each state?
+#    above, and predict from it the passes the default tolerance needs at states (a) and (c), as the
+#    exercise counted them at (b). Where is "a maximum of three iterations" (Sec. 5.3) not enough,
+#    and what does `IteratedRobustNMPC` apply when it stops at `max_iterations` before Step 6 holds?
 # 2. At state (c) the robust iteration behaves differently from the plain one. Using the printed
 #    `J^q - J^(q-1)` and `active`, explain why, with the paragraph on which $\mathcal J_0$ bounds
 #    iteration $q$.

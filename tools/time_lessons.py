@@ -8,9 +8,14 @@ Usage::
 
 Each lesson runs the way ``tests/test_lessons.py`` runs it: nbclient, the ``python3`` kernel started
 with this interpreter, the working directory ``lessons/``, ``CONTRACTIVE_MPC_FAST`` set to ``1`` for
-fast mode and removed for full mode. A time is the wall time of ``NotebookClient.execute()``, kernel
-start-up included, and nothing is written back to the notebooks. The load average before and after is
-printed with the table, because a shared machine makes every number larger.
+fast mode and removed for full mode; nothing is written back to the notebooks. Two times per lesson:
+
+- *wall*: the wall time of ``NotebookClient.execute()``, kernel start-up included: what a reader waits;
+- *CPU*: the CPU time (user + system) of the kernel process at the end of the notebook, read by one
+  extra cell. The package keeps BLAS to one thread on the solve path, so on a quiet machine the wall
+  time is close to it; on a shared one the wall time grows with the load and the CPU time much less.
+
+The load average before and after is printed with the table.
 """
 
 from __future__ import annotations
@@ -30,8 +35,11 @@ LESSONS_DIR = REPO / "lessons"
 FAST_ENV = "CONTRACTIVE_MPC_FAST"
 
 
-def run_lesson(path: Path, fast: bool, timeout: int = 1800) -> float:
-    """Execute one notebook in the given mode and return its wall time in seconds."""
+CPU_CELL = "import os as _os\n_t = _os.times()\nprint(_t.user + _t.system)"
+
+
+def run_lesson(path: Path, fast: bool, timeout: int = 1800) -> tuple[float, float]:
+    """Execute one notebook in the given mode; return its wall time and its kernel's CPU time (s)."""
     saved = os.environ.get(FAST_ENV)
     if fast:
         os.environ[FAST_ENV] = "1"
@@ -39,11 +47,14 @@ def run_lesson(path: Path, fast: bool, timeout: int = 1800) -> float:
         os.environ.pop(FAST_ENV, None)
     try:
         nb = nbformat.read(path, as_version=4)
+        nb.cells.append(nbformat.v4.new_code_cell(CPU_CELL))
         client = NotebookClient(nb, kernel_name="python3", timeout=timeout,
                                 resources={"metadata": {"path": str(LESSONS_DIR)}})
         start = time.perf_counter()
         client.execute()
-        return time.perf_counter() - start
+        wall = time.perf_counter() - start
+        cpu = float("".join(o.get("text", "") for o in nb.cells[-1].outputs if o.output_type == "stream"))
+        return wall, cpu
     finally:
         if saved is None:
             os.environ.pop(FAST_ENV, None)
@@ -62,20 +73,20 @@ def main(argv: list[str] | None = None) -> int:
     modes = {"both": ("full", "fast"), "full": ("full",), "fast": ("fast",)}[args.mode]
 
     load_before = os.getloadavg()
-    times: dict[str, dict[str, float]] = {}
+    times: dict[str, dict[str, tuple[float, float]]] = {}
     for mode in modes:
         for path in lessons:
-            seconds = run_lesson(path, fast=(mode == "fast"))
-            times.setdefault(path.name, {})[mode] = seconds
-            print(f"{mode:>4} {path.name:<36} {seconds:7.1f} s", file=sys.stderr, flush=True)
+            wall, cpu = run_lesson(path, fast=(mode == "fast"))
+            times.setdefault(path.name, {})[mode] = (wall, cpu)
+            print(f"{mode:>4} {path.name:<36} wall {wall:7.1f} s  CPU {cpu:7.1f} s", file=sys.stderr, flush=True)
     load_after = os.getloadavg()
 
-    header = "| lesson | " + " | ".join(f"{mode} mode [s]" for mode in modes) + " |"
-    print(header)
-    print("|---|" + "---:|" * len(modes))
+    columns = [f"{mode} mode, {kind} [s]" for mode in modes for kind in ("wall", "CPU")]
+    print("| lesson | " + " | ".join(columns) + " |")
+    print("|---|" + "---:|" * len(columns))
     for name, by_mode in times.items():
-        print(f"| `{name}` | " + " | ".join(f"{by_mode[mode]:.0f}" for mode in modes) + " |")
-    totals = [sum(by_mode[mode] for by_mode in times.values()) for mode in modes]
+        print(f"| `{name}` | " + " | ".join(f"{by_mode[mode][i]:.0f}" for mode in modes for i in (0, 1)) + " |")
+    totals = [sum(by_mode[mode][i] for by_mode in times.values()) for mode in modes for i in (0, 1)]
     print("| **all** | " + " | ".join(f"**{total:.0f}**" for total in totals) + " |")
     print()
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
