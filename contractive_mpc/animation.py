@@ -191,7 +191,7 @@ def animate_flight(result, *, reference=None, t=None, max_frames: int = 60, arm:
         rotors, = ax.plot([], [], [], "o", color="0.15", markersize=3)
         label = ax.text2D(0.02, 0.95, "", transform=ax.transAxes)
         extra = [p[:, :3] for p in ([reference[:K]] if reference is not None else [])]
-        plotting.equal_aspect_3d(ax, states[:K, :3], *extra)
+        plotting.equal_aspect_3d(ax, states[:K, :3], *extra, zoom=0.85)
         ax.set_xlabel("east $e$ [m]")
         ax.set_ylabel("north $n$ [m]")
         ax.set_zlabel("altitude $h$ [m]")
