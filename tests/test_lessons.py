@@ -63,6 +63,11 @@ WRONG_ANSWERS: dict[str, list[str]] = {
         'rotor_signs = {"height": [1, 1, 1, 1], "roll": [1, -1, -1, 1], "pitch": [-1, -1, 1, 1],'
         ' "yaw": [1, -1, 1, -1]}',
     ],
+    "04_spiral": [
+        # the difference of the squares taken as 2 O d per pair instead of 4 O d
+        "yaw_rotor_difference = (model.model.params.k * model.model.params.rho * model.model.params.A"
+        " * scenario.values['spiral_angular_rate'][0] / (2 * model.model.hover_speed * model.model.params.eps))",
+    ],
     "06_contractive_constraint": [  # the costs of the reference inputs instead of the warm start
         "zero_decision_costs = (cm.trajectory_cost(lin.x, u_ref, x_ref, u_ref, Q, R, tube.ctrl.P),"
         " tube.ctrl.worst_case_cost(lin.x, u_ref, x_ref, u_ref, width))",
@@ -73,22 +78,9 @@ WRONG_ANSWERS: dict[str, list[str]] = {
         " <= robust.tolerance))",
     ],
     "09_inside_one_solve": ['constraint_matrix_parameters = {"A", "B_u"}'],  # L_P forgotten
-    "04_spiral": [
-        # the difference of the squares taken as 2 O d per pair instead of 4 O d
-        "yaw_rotor_difference = (model.model.params.k * model.model.params.rho * model.model.params.A"
-        " * scenario.values['spiral_angular_rate'][0] / (2 * model.model.hover_speed * model.model.params.eps))",
-    ],
 }
 
 
-def _client(nb: nbformat.NotebookNode, monkeypatch) -> NotebookClient:
-    monkeypatch.setenv("CONTRACTIVE_MPC_FAST", "1")  # inherited by the kernel process
-    return NotebookClient(nb, kernel_name=KERNEL, timeout=CELL_TIMEOUT,
-                          resources={"metadata": {"path": str(LESSONS_DIR)}})
-
-
-def _execute(nb: nbformat.NotebookNode, monkeypatch) -> nbformat.NotebookNode:
-    return _client(nb, monkeypatch).execute()
 #: Code run at the end of a lesson with widgets: it moves every control, as a student would, so each
 #: callback runs once headless, and checks that the callbacks produced their runs (an error inside an
 #: ``ipywidgets.Output`` is printed there, not raised, hence the count).
@@ -110,6 +102,13 @@ inside, plan_N = explore_history[-1]
 assert plan_N.u.shape[0] == 5 and len(inside) == 100
 """,
 }
+
+
+def _execute(nb: nbformat.NotebookNode, monkeypatch) -> nbformat.NotebookNode:
+    monkeypatch.setenv("CONTRACTIVE_MPC_FAST", "1")  # inherited by the kernel process
+    client = NotebookClient(nb, kernel_name=KERNEL, timeout=CELL_TIMEOUT,
+                            resources={"metadata": {"path": str(LESSONS_DIR)}})
+    return client.execute()
 
 
 def _tags(cell) -> list[str]:
