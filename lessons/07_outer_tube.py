@@ -1,0 +1,339 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: -jupytext.text_representation.jupytext_version
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 7: the outer bounding tube against Monte Carlo trajectories
+#
+# Sec. 3 writes the nonlinear system as the LTV model plus the second-order Taylor remainder,
+#
+# $$\tilde x_{k+1|k} = A_{k|k}\tilde x_{k|k} + B_{k|k}\tilde u_{k|k} + R_1(\tilde x_k, \tilde u_k, \tilde d_k), \tag{20}$$
+#
+# and proposes to maximize $R_1$ to obtain the worst trajectory $\mathbf x^\Delta_k$ and an outer tube
+# that "contains all the system state trajectories". The paper leaves the maximization open
+# (footnote 4). The package (`contractive_mpc/algorithms/tube.py`) bounds the deviation
+# $e_i = x_i - x^r_i$ of the nonlinear trajectory from the linearization trajectory, for every
+# disturbance in the box $|d - \hat d| \le \rho_d$, by the recursion (element-wise absolute values)
+#
+# $$w_{i+1} = |A_i|\,w_i + |B_{d,i}|\,\rho_d + r(w_i, \rho_d), \qquad w_0 = 0,$$
+#
+# where $r$ bounds $|R_1|$ with a sampled supremum of the Hessians of $F$ over the flight envelope
+# (`RemainderBound` in `contractive_mpc/linearization.py`), and $\rho_d = b + |\hat d|$ since the true
+# wind is anywhere in $[-b, b]$ with $b = 1$ N. Here we test the claim: simulate the nonlinear plant
+# under many random admissible winds and count how many trajectories leave the tube.
+
+# %%
+import warnings
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import contractive_mpc as cm
+from contractive_mpc import plotting, settings
+from contractive_mpc.simulation import simulate
+
+np.set_printoptions(precision=4, suppress=True, linewidth=110)
+# cvxpy warns "Solution may be inaccurate" when Clarabel stops at reduced accuracy. The package then
+# checks the point against every constraint before it uses it and keeps the solver status in the
+# result (contractive_mpc/algorithms/plain.py), so the warning adds nothing to a lesson.
+warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+# CONTRACTIVE_MPC_FAST=1 shortens every closed loop (the test suite turns it on).
+print("fast mode:", settings.fast_mode())
+
+# %%
+from contractive_mpc.scenarios import climb_forward_land
+
+scenario = climb_forward_land(seed=0)
+model = cm.DiscreteModel(cm.Quadcopter())
+Q, R, b = scenario.Q, scenario.R, scenario.wind_bound
+N = 3
+
+# A state from a closed-loop run: the last state of the run, climbing (and moving north at full length).
+run = simulate(cm.IteratedRobustNMPC(model, Q, R, horizon=N, wind_bound=b), scenario,
+               n_steps=settings.steps(150, 60))
+k = run.n_steps
+x_k = run.x[k]
+x_ref, u_ref = scenario.reference(scenario.Ts * (k + np.arange(N + 1)))
+u_ref = u_ref[:N]
+d_hat = np.tile(run.wind[k - 1], (N, 1))        # footnote 1: the last measured wind, held
+print(f"t = {k * scenario.Ts:.1f} s, position {x_k[:3]}, velocity {x_k[3:6]}")
+print("wind estimate d^ =", d_hat[0])
+
+# %% [markdown]
+# The tube is taken along a linearization trajectory: here the nominal prediction of the tube
+# controller's plan at $x_k$, `linearize_rollout(model, x_k, u, d_hat)`, with `ctrl.tube(lin)` giving
+# the half-widths $w_i$, shape $(N+1, n_x)$.
+
+# %%
+ctrl = cm.TubeRobustNMPC(model, Q, R, horizon=N, wind_bound=b)
+plan = ctrl.solve(x_k, x_ref, u_ref, d_hat)
+lin = cm.linearize_rollout(model, x_k, plan.u, d_hat)
+width = ctrl.tube(lin)
+names = model.model.state_names
+print("half-widths w_i of the states that move (rows i = 0..N):")
+moving = [j for j in range(model.nx) if width[:, j].max() > 0]
+print("  " + "".join(f"{names[j]:>9}" for j in moving))
+for i in range(N + 1):
+    print(f"{i} " + "".join(f"{width[i, j]:9.4f}" for j in moving))
+rho_d = b + np.abs(lin.d)
+assert np.allclose(width, cm.algorithms.outer_tube(lin, ctrl.remainder, rho_d))   # the recursion above
+
+# %% [markdown]
+# ### Your turn: the first step of the recursion
+#
+# Start the recursion by hand. With $w_0 = 0$ the first step is
+# $w_1 = |B_{d,0}|\,\rho_{d,0} + r(0, \rho_{d,0})$: the wind box pushed through one step of the LTV
+# model, plus the remainder of a box that has width only in the disturbance. `lin.B_d[0]` is
+# $B_{d,0}$, `rho_d[0]` is $\rho_{d,0}$, and `ctrl.remainder.bound(dz)` is $r$ for a box of half-widths
+# `dz` $= (\delta x, \delta u, \delta d)$, stacked in that order ($n_x + n_u + n_d = 12 + 4 + 3$ entries).
+# Replace `...` by $w_1$, an array of 12 half-widths.
+
+# %% tags=["your-turn"]
+w_1 = ...  # half-widths of the tube at stage i = 1, shape (12,)
+
+# %% tags=["check"]
+if w_1 is ...:
+    print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
+else:
+    assert np.shape(w_1) == (model.nx,), f"expected 12 half-widths, got shape {np.shape(w_1)}"
+    assert np.allclose(w_1, width[1], rtol=1e-9, atol=1e-15), (
+        f"not quite: the tube has w_1 =\n{width[1]}\n(the remainder of the disturbance box is small at i = 1, but it is part of the recursion)")
+    share = ctrl.remainder.bound(np.concatenate([np.zeros(model.nx + model.nu), rho_d[0]])) / np.where(w_1 > 0, w_1, 1)
+    print(f"correct: w_1 is the wind term plus the remainder; the remainder is at most {share.max():.1e} of it")
+
+# %% [markdown] tags=["solution"]
+# <details><summary>Solution</summary>
+#
+# ```python
+# w_1 = (np.abs(lin.B_d[0]) @ rho_d[0]
+#        + ctrl.remainder.bound(np.concatenate([np.zeros(model.nx), np.zeros(model.nu), rho_d[0]])))
+# ```
+#
+# </details>
+
+# %% [markdown]
+# ## Monte Carlo
+#
+# 200 winds drawn uniformly in the box $[-b, b]^{3}$ at every stage, and 200 drawn at its vertices
+# ($\pm b$ in each component, the extreme gusts), each pushed through the nonlinear map $F$ with
+# `model.rollout` under the same inputs.
+
+# %%
+rng = np.random.default_rng(0)
+n_mc = 200
+winds = {
+    "uniform": rng.uniform(-b, b, size=(n_mc, N, 3)),
+    "vertices": b * rng.choice([-1.0, 1.0], size=(n_mc, N, 3)),
+}
+deviation, contained = {}, {}
+for kind, ws in winds.items():
+    trajs = np.array([model.rollout(x_k, plan.u, w) for w in ws])      # (n_mc, N + 1, nx)
+    deviation[kind] = trajs - lin.x
+    contained[kind] = np.all(np.abs(deviation[kind]) <= width + 1e-12, axis=(1, 2))
+    in_envelope = np.mean([ctrl.remainder.contains(t[:-1], plan.u, w) for t, w in zip(trajs, ws, strict=True)])
+    print(f"{kind:>8}: {contained[kind].mean():.1%} of the trajectories inside the tube, "
+          f"{in_envelope:.0%} inside the envelope of the remainder bound")
+worst = np.max(np.abs(np.concatenate(list(deviation.values()))), axis=0)
+with np.errstate(invalid="ignore", divide="ignore"):
+    tightness = np.where(width > 0, worst / width, np.nan)
+print("largest |deviation| / half-width per state (i = 1..N):")
+print("  " + "".join(f"{names[j]:>7}" for j in moving))
+for i in range(1, N + 1):
+    print(f"{i} " + "".join(f"{tightness[i, j]:7.3f}" for j in moving))
+
+# %%
+from matplotlib.collections import LineCollection
+
+
+def draw_bundle(ax, t, trajectories, **line_kw):
+    """Draw many trajectories (the rows of `trajectories`) as one LineCollection: one artist, fast to draw."""
+    ax.add_collection(LineCollection([np.column_stack([t, y]) for y in trajectories], **line_kw))
+    ax.autoscale_view()
+
+
+t_pred = (k + np.arange(N + 1)) * scenario.Ts
+panels = [(0, "north $n$"), (1, "east $e$"), (2, "altitude $h$"), (3, "$u$"), (4, "$v$"), (5, "$w$")]
+with plotting.style():
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    for ax, (j, label) in zip(axes.ravel(), panels, strict=True):
+        ax.fill_between(t_pred, -width[:, j], width[:, j], color=plotting.ALGORITHM_COLORS["tube"],
+                        alpha=0.25, label="outer tube")
+        for kind, color in (("uniform", "0.45"), ("vertices", "black")):
+            draw_bundle(ax, t_pred, deviation[kind][:, :, j], color=color, linewidth=0.4, alpha=0.4)
+        unit = "m" if j < 3 else "m/s"
+        ax.set_title(f"{label}: deviation from $x^r$ [{unit}]", fontsize=11)
+    for ax in axes[1]:
+        ax.set_xlabel("time $t$ [s]")
+    axes[0, 0].legend(loc="upper left", fontsize=9)
+    fig.suptitle(f"outer tube and {2 * n_mc} nonlinear trajectories (grey: uniform winds, black: vertices)")
+    plt.show()
+
+# %% [markdown]
+# ## A longer horizon
+#
+# The recursion has no horizon limit. Over 10 steps the remainder term, quadratic in $w$, starts to
+# matter; does the tube still contain the trajectories?
+
+# %%
+N10 = 10
+ctrl10 = cm.TubeRobustNMPC(model, Q, R, horizon=N10, wind_bound=b)
+x_ref10, u_ref10 = scenario.reference(scenario.Ts * (k + np.arange(N10 + 1)))
+d_hat10 = np.tile(run.wind[k - 1], (N10, 1))
+plan10 = ctrl10.solve(x_k, x_ref10, u_ref10[:N10], d_hat10)
+lin10 = cm.linearize_rollout(model, x_k, plan10.u, d_hat10)
+width10 = ctrl10.tube(lin10)
+ws10 = b * rng.choice([-1.0, 1.0], size=(n_mc, N10, 3))
+dev10 = np.array([model.rollout(x_k, plan10.u, w) for w in ws10]) - lin10.x
+contained10 = np.all(np.abs(dev10) <= width10 + 1e-12, axis=(1, 2))
+print(f"N = 10: {contained10.mean():.1%} inside; final half-widths n, e, h = {width10[-1, :3].round(3)} m")
+
+t10 = (k + np.arange(N10 + 1)) * scenario.Ts
+with plotting.style():
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True)
+    for ax, (j, label) in zip(axes, panels[:3], strict=True):
+        ax.fill_between(t10, -width10[:, j], width10[:, j], color=plotting.ALGORITHM_COLORS["tube"], alpha=0.25)
+        draw_bundle(ax, t10, dev10[:, :, j], color="black", linewidth=0.4, alpha=0.4)
+        ax.set_title(f"{label}: deviation from $x^r$ [m], N = 10", fontsize=11)
+        ax.set_xlabel("time $t$ [s]")
+    plt.show()
+
+# %% [markdown]
+# ## The decision documented in `tube.py`: the tube bounds the disturbance, not the decision
+#
+# The recursion above has no $|B_u|\,\rho_u$ term: the tube is taken under the linearization inputs
+# themselves. A tube that also covered a box $|\tilde u| \le \rho_u$ of decisions would add
+# $|B_{u,i}|\,\rho_u$ at every step and, through the state-input blocks of the Hessians, a remainder
+# that grows quadratically with $\rho_u$. The linearization error of the decision is instead what the
+# inner iterations of Algorithm 2 remove: at their fixed point $\tilde{\mathbf u} = 0$ and the
+# linearization trajectory *is* the nominal one. Compute the rejected alternative with
+# $\rho_u = 20$ rad/s (a tenth of hover):
+
+# %%
+rho_u = np.full(model.nu, 20.0)
+w_alt = np.zeros_like(width)
+for i in range(N):
+    r = ctrl.remainder.bound(np.concatenate([w_alt[i], rho_u, rho_d[i]]))
+    w_alt[i + 1] = np.abs(lin.A[i]) @ w_alt[i] + np.abs(lin.B_u[i]) @ rho_u + np.abs(lin.B_d[i]) @ rho_d[i] + r
+for j in (0, 2, 6, 7, 9):
+    print(f"{names[j]:>6}: half-widths with a decision box {w_alt[:, j].round(3)}  vs. without {width[:, j].round(4)}")
+
+# %% [markdown]
+# ## Explore: horizon, wind bound and terminal weight
+#
+# The tube depends on the horizon $N$ (how many steps the recursion runs), on the wind bound $b$ (through
+# $\rho_d = b + |\hat d|$ and the remainder bound, whose envelope contains every wind up to $b$), and on
+# the plan it is taken along, which the terminal weight changes ($P$ from the DARE with $Q + \varepsilon I$,
+# lesson 2, passed as `terminal=`). `tube_at` recomputes the tube at the same state $x_k$ and tests it with
+# 100 winds at the vertices of $[-b, b]^3$; the wind estimate is the measured one scaled to the new bound.
+#
+# Predict first: how does the tube's final half-width in $n$ grow with $N$: linearly, quadratically,
+# faster? With $b$? Does the tightness (largest |deviation| / half-width) improve or worsen as the
+# tube grows?
+
+# %%
+import functools
+
+import ipywidgets as widgets
+from IPython.display import display
+
+from contractive_mpc import cost
+
+x_hover, u_hover = model.model.equilibrium_state(), model.model.equilibrium_input()
+lin_hover = cm.linearize(model, np.vstack([x_hover, x_hover]), u_hover[None, :], np.zeros((1, model.model.nd)))
+
+
+@functools.lru_cache(maxsize=64)
+def tube_and_draws(N, wind_bound, epsilon, n_draws=100):
+    """The tube at x_k for these settings, and the deviations of n_draws vertex winds (cached)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # a weak P may make the Riccati solver warn
+        P = cm.terminal_weight(lin_hover.A[0], lin_hover.B_u[0], Q, R, regularization=epsilon)
+    tube_ctrl = cm.TubeRobustNMPC(model, Q, R, horizon=N, wind_bound=wind_bound, terminal=P)
+    x_ref_N, u_ref_N = scenario.reference(scenario.Ts * (k + np.arange(N + 1)))
+    d_hat_N = np.tile(run.wind[k - 1] * wind_bound / b, (N, 1))      # the measured wind, scaled to the bound
+    plan_N = tube_ctrl.solve(x_k, x_ref_N, u_ref_N[:N], d_hat_N)
+    lin_N = cm.linearize_rollout(model, x_k, plan_N.u, d_hat_N)
+    draws = wind_bound * np.random.default_rng(1).choice([-1.0, 1.0], size=(n_draws, N, 3))
+    deviations = np.array([model.rollout(x_k, plan_N.u, w) for w in draws]) - lin_N.x
+    return tube_ctrl.tube(lin_N), deviations, plan_N
+
+
+def tube_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION):
+    """Recompute the tube at x_k; plot it with the Monte Carlo deviations of n, e, h; print the numbers."""
+    w, dev, plan_N = tube_and_draws(int(N), float(wind_bound), float(epsilon))
+    inside = np.all(np.abs(dev) <= w + 1e-12, axis=(1, 2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(w > 0, np.abs(dev).max(axis=0) / w, np.nan)
+    t_N = (k + np.arange(int(N) + 1)) * scenario.Ts
+    with plotting.style():
+        fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), sharex=True)
+        for ax, (j, label) in zip(axes, panels[:3], strict=True):
+            ax.fill_between(t_N, -w[:, j], w[:, j], color=plotting.ALGORITHM_COLORS["tube"], alpha=0.25)
+            draw_bundle(ax, t_N, dev[:, :, j], color="black", linewidth=0.4, alpha=0.4)
+            ax.set_title(f"{label} [m]", fontsize=11)
+            ax.set_xlabel("time $t$ [s]")
+        fig.suptitle(f"N = {int(N)}, wind bound {wind_bound:g} N, epsilon = {epsilon:.3g}")
+        plt.show()
+    print(f"plan: {plan_N.status}; {inside.mean():.0%} of {len(inside)} draws inside the tube; "
+          f"final half-widths n, e, h = {w[-1, :3].round(4)} m; "
+          f"largest |deviation| / half-width (positions, velocities) = {np.nanmax(ratio[1:, :6]):.3f}")
+    return inside, plan_N
+
+
+explored = tube_at()    # the default settings: the tube of the Monte Carlo section, with other draws
+
+# %% [markdown]
+# The sliders below call `tube_at` again when you release them (in a running kernel; a notebook viewer
+# without a kernel shows only the cell above). A new wind bound samples a new remainder bound, which
+# takes about a second.
+
+# %%
+controls = {
+    "N": widgets.IntSlider(value=3, min=1, max=15, description="horizon N", continuous_update=False),
+    "wind_bound": widgets.FloatSlider(value=1.0, min=0.1, max=2.0, step=0.1, description="wind [N]",
+                                      continuous_update=False),
+    "epsilon": widgets.FloatLogSlider(value=cost.DARE_REGULARIZATION, base=10, min=-6, max=2, step=0.5,
+                                      description="epsilon", readout_format=".1e", continuous_update=False),
+}
+explore_output = widgets.Output()
+explore_history = []   # (inside, plan) of every setting explored with the sliders, newest last
+
+
+def on_change(_change):
+    with explore_output:   # an error inside is shown in the output area
+        explore_output.clear_output(wait=True)
+        explore_history.append(tube_at(**{name: control.value for name, control in controls.items()}))
+
+
+for control in controls.values():
+    control.observe(on_change, names="value")
+display(widgets.VBox([*controls.values(), explore_output]))
+
+# %%
+for kind in winds:
+    assert contained[kind].all(), f"{kind}: {np.count_nonzero(~contained[kind])} trajectories left the tube"
+assert contained10.all()
+assert plan.status in ("optimal", "optimal_inaccurate") and not plan.fallback
+assert explored[0].all() and not explored[1].fallback                  # the explorer's default setting
+
+# %% [markdown]
+# ## Questions
+#
+# 1. The positions and velocities of the tube are nearly tight (ratios close to 1) at $i = 1$ and
+#    looser later. Why is the first step tight? (Hint: how does $e_1$ depend on the wind?)
+# 2. The attitude rows of the tube are zero. Is that right for this model, in which the wind is a
+#    force at the centre of gravity? What would change with a wind *torque*?
+# 3. The remainder bound is a sampled supremum over an envelope (`model.model.state_envelope`). What
+#    happens to the guarantee when a trajectory leaves the envelope, and how would you detect it in a
+#    controller?
