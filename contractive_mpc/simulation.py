@@ -64,6 +64,8 @@ _ARRAY_FIELDS = (
     "iterations", "status", "fallback", "solve_time", "active",
 )  # fmt: skip
 _OPTIONAL_ARRAY_FIELDS = ("tube_lower", "tube_upper")
+# String fields a log of an older version may lack; read back as "" when missing.
+_OPTIONAL_STR_FIELDS = ("solve_path",)
 _STR_META = ("controller", "scenario", "error", "wind_estimate")
 
 
@@ -98,6 +100,10 @@ class SimulationResult:
         Wall time of each control step in seconds, as measured by the controller.
     active : numpy.ndarray of str, shape (K,)
         Labels of the active constraints joined with ``","``; ``""`` when none.
+    solve_path : numpy.ndarray of str, shape (K,)
+        How each step was solved (``SolveResult.path``): ``"qp"`` when the problem without its
+        cone constraints settled every solve of the step, ``"socp"`` when the cone solver was
+        needed; ``""`` for a controller that does not say (the IPOPT baseline).
     controller : str
         Name of the controller.
     horizon : int
@@ -142,6 +148,11 @@ class SimulationResult:
     wind_estimate: str = "previous"
     tube_lower: np.ndarray | None = None
     tube_upper: np.ndarray | None = None
+    solve_path: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.solve_path is None:  # a log without it (an older file, a hand-made result): nothing is known
+            self.solve_path = np.full(self.t.shape[0], "", dtype=str)
 
     # ------------------------------------------------------------------ derived values
     @property
@@ -200,6 +211,12 @@ class SimulationResult:
         K = self.n_steps
         return np.linalg.norm(self.x[:K, :p] - self.x_ref[:, :p], axis=1)
 
+    @property
+    def active_counts(self) -> dict[str, int]:
+        """Label -> number of steps at which that group of constraints was active (yours included)."""
+        counts = Counter(label for entry in self.active for label in str(entry).split(",") if label)
+        return dict(sorted(counts.items()))
+
     def summary(self) -> dict[str, float | int]:
         """Scalar figures of the run.
 
@@ -211,7 +228,9 @@ class SimulationResult:
             ``solve_time_p95`` and ``solve_time_max`` in seconds; ``mean_iterations``;
             ``active_15_count`` and ``active_21_count``, the number of steps at which a
             constraint whose label contains ``"(15)"`` (contraction) or ``"(21)"``
-            (worst-case contraction) was active; ``lost``, 1 when the flight was lost and 0
+            (worst-case contraction) was active; ``active[<label>]``, the same for every label
+            that was active (:attr:`active_counts`); ``qp_share``, the share of steps settled by the QP-first
+            screening (NaN when the controller does not say); ``lost``, 1 when the flight was lost and 0
             otherwise (:attr:`lost_step` says when). Statistics of an empty log are NaN.
         """
         K = self.n_steps
@@ -231,6 +250,8 @@ class SimulationResult:
             "mean_iterations": stat(np.mean, self.iterations),
             "active_15_count": int(sum("(15)" in a for a in self.active)),
             "active_21_count": int(sum("(21)" in a for a in self.active)),
+            **{f"active[{label}]": n for label, n in self.active_counts.items()},
+            "qp_share": stat(np.mean, self.solve_path == "qp") if np.any(self.solve_path != "") else float("nan"),
             "lost": int(self.lost),
         }
 
@@ -268,6 +289,8 @@ class SimulationResult:
         for name in _OPTIONAL_ARRAY_FIELDS:
             if getattr(self, name) is not None:
                 data[name] = np.asarray(getattr(self, name))
+        for name in _OPTIONAL_STR_FIELDS:
+            data[name] = np.asarray(getattr(self, name), dtype=str)
         for name in _STR_META:
             data[name] = np.array(str(getattr(self, name)))
         data["horizon"] = np.array(int(self.horizon))
@@ -319,6 +342,7 @@ class SimulationResult:
                 raise InvalidInputError(f"{path}: not a SimulationResult file, missing {', '.join(missing)}")
             kwargs = {name: npz[name] for name in _ARRAY_FIELDS}
             kwargs.update({name: (npz[name] if name in npz.files else None) for name in _OPTIONAL_ARRAY_FIELDS})
+            kwargs.update({name: (npz[name] if name in npz.files else None) for name in _OPTIONAL_STR_FIELDS})
             kwargs.update({name: str(npz[name][()]) for name in _STR_META})
             kwargs["horizon"] = int(npz["horizon"][()])
             kwargs["Ts"] = float(npz["Ts"][()])
@@ -367,6 +391,7 @@ class _Log:
         self.fallback = np.zeros(K, dtype=bool)
         self.solve_time = np.full(K, np.nan)
         self.active: list[str] = []
+        self.solve_path: list[str] = []
         self.tube_lower: np.ndarray | None = None
         self.tube_upper: np.ndarray | None = None
         self.done = 0  # completed steps
@@ -402,6 +427,7 @@ class _Log:
             fallback=self.fallback[:n].copy(),
             solve_time=self.solve_time[:n].copy(),
             active=np.array(self.active[:n], dtype=str),
+            solve_path=np.array(self.solve_path[:n], dtype=str),
             **tubes,
             **meta,
         )
@@ -564,6 +590,7 @@ def simulate(
             log.fallback[k] = bool(getattr(res, "fallback", False))
             log.solve_time[k] = float(res.solve_time)
             log.active.append(",".join(str(a) for a in getattr(res, "active", ())))
+            log.solve_path.append(str(getattr(res, "path", "")))
             log.store_tube(k, getattr(res, "tube_lower", None), getattr(res, "tube_upper", None))
             log.done = k + 1
         k = K
@@ -571,7 +598,7 @@ def simulate(
             raise InvalidInputError(f"plant state at t = {K * Ts:g} s contains NaN or inf (the closed loop blew up)")
     except Exception as exc:
         # Drop the half-written step: lists may hold one entry more than log.done.
-        del log.status[log.done :], log.active[log.done :]
+        del log.status[log.done :], log.active[log.done :], log.solve_path[log.done :]
         partial = log.result(error=f"Step{k}: {type(exc).__name__}: {exc}", **meta)
         if raise_errors:
             try:

@@ -421,3 +421,23 @@ def test_a_seed_a_log_cannot_store_is_refused_before_the_first_step(model):
     assert ctrl.calls == [] and ctrl.resets == 0
     res = simulate(FeedbackController(model), PendulumRegulation(seed=2**63 - 1, duration=0.2))
     assert SimulationResult.load(res.save(Path(tempfile.mkdtemp()) / "big")).seed == 2**63 - 1
+
+
+def test_the_log_records_how_each_step_was_solved_and_counts_every_active_label():
+    import cvxpy as cp
+
+    import contractive_mpc as cm
+    from contractive_mpc.scenarios import climb_forward_land
+
+    sc = climb_forward_land(0)
+    ctrl = cm.TubeRobustNMPC(cm.DiscreteModel(cm.Quadcopter()), sc.Q, sc.R, warm_start="hover")
+    ctrl.add_constraint("roll", lambda p: cp.abs(p.x[1:, 6]) <= 0.05)
+    r = cm.simulation.simulate(ctrl, sc, n_steps=80)
+    assert set(r.solve_path) <= {"qp", "socp"} and len(r.solve_path) == r.n_steps
+    s = r.summary()
+    assert s["qp_share"] == pytest.approx(np.mean(r.solve_path == "qp"))
+    assert 0 < s["qp_share"] <= 1
+    counts = r.active_counts
+    assert counts.get("roll", 0) > 0 and s["active[roll]"] == counts["roll"]
+    assert counts.get("(21)", 0) == s["active_21_count"]
+    assert sum("roll" in a for a in r.active) == counts["roll"]

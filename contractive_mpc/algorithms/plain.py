@@ -405,8 +405,9 @@ class PlainNMPC:
         if self._solved:
             raise ProblemCompiledError("add_constraint: the controller has solved; its problem is fixed. "
                                        "Build a new controller and add the constraint before the first solve.")
-        if not isinstance(label, str) or not label.strip():
-            raise InvalidInputError(f"label: expected a non-empty str, got {label!r}")
+        if not isinstance(label, str) or not label.strip() or "," in label:
+            raise InvalidInputError(f"label: expected a non-empty str without commas (the log joins labels with "
+                                    f"','), got {label!r}")
         if label in self._groups:
             raise InvalidInputError(f"label: {label!r} is taken; labels are {list(self._groups)}")
         group, penalty = build_group(label, rule, self.prediction, soft)
