@@ -9,17 +9,176 @@ finite differences.
 
 Arrays are time-major: a trajectory ``x`` has shape ``(N + 1, nx)`` and ``x[i]`` is
 ``x_{k+i|k}``.
+
+Evaluation (docs/design.md, decision 7)
+---------------------------------------
+The per-step rollout Jacobians are one CasADi function per horizon (``mapaccum``), called
+through a ``casadi.FunctionBuffer`` that reads the numpy inputs and writes the outputs in
+place: about 4 us of call overhead, against about 90 us for ``Function.__call__`` with its
+conversions to and from ``DM`` (N = 3, measured). Where a C compiler is present the same
+function runs as compiled C (:mod:`contractive_mpc.codegen`), 12-14x faster per
+evaluation and bit-identical to CasADi's virtual machine (VM):
+
+* ``compiled="auto"`` (default): a library already in the cache is loaded at the first
+  call of a horizon; otherwise the VM runs while the library is compiled in a background
+  thread (about 3 s of one core, at low priority), and the first call after it is ready
+  uses it. Nothing waits for the compiler, and since both give the same bits, when the
+  switch happens changes no result. ``CONTRACTIVE_MPC_COMPILE=0`` keeps "auto" on the VM.
+* ``compiled=True``: compile at the first call of a horizon and wait (benchmarks), or use
+  :meth:`DiscreteModel.compile_rollouts` ahead of a run.
+* ``compiled=False``: the VM only.
+
+A fallback to the VM (no compiler, a failed compile, a cache folder that cannot be written
+or that another user could write) is one :class:`~contractive_mpc.codegen.CompiledCodeWarning`
+per process and reason; the results are the same, only slower.
 """
 
 from __future__ import annotations
 
+import numbers
+import os
+import threading
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
+from . import codegen
+from .errors import InvalidInputError, NonFinitePredictionError
 from .models.base import Model
 from .validation import as_array, positive_float, positive_int
+
+#: Values of ``DiscreteModel(..., compiled=...)``.
+COMPILED_MODES = ("auto", True, False)
+
+
+class _InvalidTypeError(InvalidInputError, TypeError):
+    """An argument of the wrong type: an :class:`InvalidInputError` that is also a ``TypeError``.
+
+    ``except ValueError`` (the package's rule for bad input) and ``except TypeError`` (what
+    Python raises for a wrong type) both catch it.
+    """
+
+
+def check_real(name: str, value, what: str = "a number"):
+    """Refuse strings, bools and other non-numbers before a numeric check (no silent ``float("0.1")``).
+
+    Parameters
+    ----------
+    name : str
+        Argument name for the message.
+    value : object
+        The value.
+    what : str, optional
+        What was expected, for the message (e.g. ``"a positive number of seconds"``).
+
+    Returns
+    -------
+    numbers.Real
+        ``value`` itself: an ``int``, ``float`` or numpy real scalar, not a ``bool``.
+
+    Raises
+    ------
+    InvalidInputError
+        Otherwise; the error is also a ``TypeError``.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise _InvalidTypeError(f"{name}: expected {what}, got {type(value).__name__} {value!r:.60}")
+    return value
+
+
+def check_model_type(model, cls: type, expected: str):
+    """Return ``model`` if it is a ``cls``; else raise naming the argument and what was expected.
+
+    Raises
+    ------
+    InvalidInputError
+        Also a ``TypeError``.
+    """
+    if not isinstance(model, cls):
+        raise _InvalidTypeError(f"model: expected {expected}, got {type(model).__name__} {model!r:.60}")
+    return model
+
+
+def check_finite_prediction(x: np.ndarray, n: int, *arrays: np.ndarray) -> None:
+    """Raise :class:`~contractive_mpc.errors.NonFinitePredictionError` unless ``x`` and ``arrays`` are finite.
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (N + 1, nx)
+        A prediction.
+    n : int
+        Its horizon N, for the message.
+    *arrays : numpy.ndarray
+        Further arrays that must be finite (the Jacobians along ``x``).
+    """
+    if np.isfinite(x).all() and all(np.isfinite(a).all() for a in arrays):
+        return
+    bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
+    where = f"from x[{int(bad[0])}] on" if bad.size else "in its Jacobians"
+    raise NonFinitePredictionError(
+        f"the nonlinear prediction over the horizon (N = {n}) is not finite {where}: the model diverges, the state "
+        "or the inputs are far outside the model's range (such as body rates of thousands of rad/s)")
+
+
+class _StackedCall:
+    """Evaluate ``(x, u, d) -> (X, A, B_u, B_d)`` over N stages in place, through a ``FunctionBuffer``.
+
+    The CasADi function returns ``X`` as an (nx, N) matrix and each Jacobian as the
+    horizontal stack of N blocks, column-major, with structural zeros left out. In C order
+    an (nx, N) column-major matrix is the (N, nx) array the package uses, so ``X`` is
+    written straight into the caller's array; the Jacobians' nonzeros are scattered into
+    (N, nx, ncols) arrays by index maps computed once from the sparsity patterns.
+
+    One buffer per Python thread (creating one costs about 3.5 us, a tenth of a compiled
+    N = 3 call); every call sets all its pointers before it runs, and every returned array
+    is new (callers keep them, e.g. one
+    :class:`~contractive_mpc.linearization.Linearization` per pass of Algorithm 2).
+    """
+
+    def __init__(self, fn: ca.Function, n: int, nx: int, cols: tuple[int, int, int], mode: str):
+        self.fn, self.mode = fn, mode
+        self._local = threading.local()
+        out0 = fn.sparsity_out(0)
+        self.direct = out0.is_dense()  # X in place; a structurally sparse X is scattered like the rest
+        self.nnz = [fn.sparsity_out(k).nnz() for k in range(fn.n_out())]
+        self.shapes = [(n, nx, c) for c in cols]
+        self.scatter = [self._destinations(fn.sparsity_out(k + 1), nx, c) for k, c in enumerate(cols)]
+        self.x_dest = None if self.direct else self._destinations(out0, nx, 1)
+
+    @staticmethod
+    def _destinations(sp: ca.Sparsity, nx: int, cols: int) -> np.ndarray:
+        """Flat C-order index in an (N, nx, cols) array of each nonzero of an (nx, N * cols) stack."""
+        rows, stacked = (np.asarray(v, dtype=np.int64) for v in sp.get_triplet())
+        if cols == 0:
+            return np.zeros(0, dtype=np.int64)
+        stage, col = np.divmod(stacked, cols)
+        return stage * nx * cols + rows * cols + col
+
+    def __call__(self, a0: np.ndarray, a1: np.ndarray, a2: np.ndarray, x_out: np.ndarray) -> tuple:
+        """Inputs C-contiguous float64 of the function's sizes; ``x_out`` (N, nx), C-contiguous, is written."""
+        pair = getattr(self._local, "buffer", None)
+        if pair is None:
+            pair = self._local.buffer = self.fn.buffer()
+        buf, run = pair
+        for i, arg in enumerate((a0, a1, a2)):
+            buf.set_arg(i, memoryview(arg))
+        nz0 = x_out if self.direct else np.empty(self.nnz[0])
+        nz = [np.empty(k) for k in self.nnz[1:]]
+        buf.set_res(0, memoryview(nz0))
+        for i, values in enumerate(nz):
+            buf.set_res(i + 1, memoryview(values))
+        run()  # every pointer was set above: the buffer keeps raw pointers into these arrays
+        if not self.direct:
+            flat = np.zeros(x_out.size)
+            flat[self.x_dest] = nz0
+            x_out[...] = flat.reshape(x_out.shape)
+        out = []
+        for values, dest, shape in zip(nz, self.scatter, self.shapes, strict=True):
+            M = np.zeros(shape)
+            M.reshape(-1)[dest] = values
+            out.append(M)
+        return tuple(out)
 
 
 class DiscreteModel:
@@ -33,21 +192,37 @@ class DiscreteModel:
         Sampling period in seconds (the paper's 0.1 s by default).
     substeps : int, optional
         RK4 steps per sampling period.
+    compiled : {"auto", True, False}, optional
+        How the per-step rollout Jacobians are evaluated: compiled C when available, else
+        compiled in the background meanwhile ("auto"); compiled and waited for (True);
+        CasADi's virtual machine only (False). The results are the same bits either way
+        (module docstring).
+
+    Raises
+    ------
+    InvalidInputError
+        ``model`` not a :class:`~contractive_mpc.models.base.Model` (the error is also a
+        ``TypeError``); ``Ts`` not a positive finite number (a string such as ``"0.1"`` is
+        refused, not converted); ``substeps`` not an integer >= 1; ``compiled`` not one of
+        :data:`COMPILED_MODES`.
 
     Notes
     -----
     CasADi builds the map and its first and second derivatives once, as expression graphs
-    of the same RK4 recursion; every evaluation afterwards is a compiled virtual-machine
-    call, batched over the horizon with ``Function.map``.
+    of the same RK4 recursion, batched over the horizon with ``Function.map`` and
+    ``Function.mapaccum``.
     """
 
-    def __init__(self, model: Model, Ts: float = 0.1, substeps: int = 2):
-        if not isinstance(model, Model):
-            raise TypeError(f"model: expected a contractive_mpc Model, got {type(model).__name__}")
-        self.model = model
-        self.Ts = positive_float("Ts", Ts)
+    def __init__(self, model: Model, Ts: float = 0.1, substeps: int = 2, *, compiled="auto"):
+        self.model = check_model_type(model, Model, "a contractive_mpc Model, e.g. Quadcopter()")
+        self.Ts = positive_float("Ts", check_real("Ts", Ts, "a positive number of seconds"))
         self.substeps = positive_int("substeps", substeps)
+        if not (compiled is True or compiled is False or (isinstance(compiled, str) and compiled == "auto")):
+            raise InvalidInputError(f"compiled: expected 'auto', True or False, got {compiled!r}")
+        self.compiled = compiled
         self._maps: dict[tuple[str, int], ca.Function] = {}
+        self._calls: dict[tuple[str, int], _StackedCall] = {}  # evaluators by (kind, N)
+        self._pending: dict[int, tuple[int, object]] = {}  # N -> (pid, Future) of a background compile
 
     @property
     def nx(self) -> int:
@@ -125,6 +300,8 @@ class DiscreteModel:
         Returns
         -------
         numpy.ndarray, shape (nx,)
+            Not checked for finiteness: the closed-loop simulator detects a diverging plant
+            itself and keeps the log up to that step.
         """
         x = as_array("x", x, (self.nx,))
         u = as_array("u", u, (self.nu,))
@@ -144,6 +321,11 @@ class DiscreteModel:
         -------
         numpy.ndarray, shape (N + 1, nx)
             ``x[0] = x0`` and ``x[i + 1] = F(x[i], u[i], d[i])``.
+
+        Raises
+        ------
+        NonFinitePredictionError
+            If the prediction overflows (a state or inputs far outside the model's range).
         """
         x0 = as_array("x0", x0, (self.nx,))
         u = as_array("u", u, (None, self.nu))
@@ -153,6 +335,7 @@ class DiscreteModel:
         out[0] = x0
         for i in range(n):
             out[i + 1] = self._step(out[i], u[i], d[i]).full().ravel()
+        check_finite_prediction(out, n)
         return out
 
     def rollout_jacobians(self, x0, u, d) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -173,15 +356,20 @@ class DiscreteModel:
 
         Notes
         -----
-        Inputs are not validated here: this is the per-step hot path of every controller,
-        whose public entry points validate once.
+        The per-step hot path of every controller, whose public entry points validate their
+        inputs once. Here only the shapes are checked (the evaluation reads the arrays'
+        memory), not the values; a non-finite prediction is returned as it is
+        (:func:`~contractive_mpc.linearization.linearize_rollout` raises on it). Compiled
+        or VM: see the module docstring and :meth:`rollout_mode`.
         """
         n = u.shape[0]
-        X, A, Bu, Bd = self._mapped("rollout_jac", n)(x0, u.T, d.T)
+        call = self._calls.get(("rollout", n))
+        if call is None or self._pending:
+            call = self._rollout_call(n)
+        x0, u, d = self._buffers(("x0", x0, (self.nx,)), ("u", u, (n, self.nu)), ("d", d, (n, self.nd)))
         x = np.empty((n + 1, self.nx))
         x[0] = x0
-        x[1:] = X.full().T
-        return (x, *self._unstack(n, A, Bu, Bd))
+        return (x, *call(x0, u, d, x[1:]))
 
     def jacobians(self, x, u, d) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``F`` and its exact Jacobians at a batch of points, eq. (11).
@@ -201,15 +389,13 @@ class DiscreteModel:
         B_d : numpy.ndarray, shape (N, nx, nd)
         """
         x, u, d = (np.asarray(a, dtype=float) for a in (x, u, d))
-        n = x.shape[0]
-        Fv, A, Bu, Bd = self._mapped("jac", n)(x.T, u.T, d.T)
-        return (Fv.full().T.reshape(n, self.nx), *self._unstack(n, A, Bu, Bd))
-
-    def _unstack(self, n: int, A, Bu, Bd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(N, nx, ·) arrays from CasADi's horizontal stack of n Jacobians, (nx, n * ncols)."""
-        nx = self.nx
-        return tuple(M.full().reshape(nx, n, cols).transpose(1, 0, 2) if cols else np.zeros((n, nx, 0))
-                     for M, cols in ((A, nx), (Bu, self.nu), (Bd, self.nd)))
+        n = x.shape[0] if x.ndim == 2 and x.shape[0] > 0 else 1
+        x, u, d = self._buffers(("x", x, (n, self.nx)), ("u", u, (n, self.nu)), ("d", d, (n, self.nd)))
+        key = ("jac", n)
+        if key not in self._calls:
+            self._calls[key] = _StackedCall(self._mapped("jac", n), n, self.nx, self._cols(), "vm")
+        F = np.empty((n, self.nx))
+        return (F, *self._calls[key](x, u, d, F))
 
     def hessians(self, x, u, d) -> np.ndarray:
         """Second derivatives of every component of ``F`` w.r.t. ``z = (x, u, d)``.
@@ -230,3 +416,133 @@ class DiscreteModel:
         nx, nz = self.nx, self.nz
         # Rows a * nx + j  ->  H[k, j, a, b].
         return H.reshape(nz, nx, n, nz).transpose(2, 1, 0, 3)
+
+    # ------------------------------------------------------------------ compiled or VM
+    @staticmethod
+    def _buffers(*specs) -> list[np.ndarray]:
+        """C-contiguous float64 arrays of exactly the given shapes (a buffer reads their memory as it is)."""
+        out = []
+        for name, value, shape in specs:
+            arr = np.ascontiguousarray(value, dtype=float)
+            if arr.shape != shape:
+                raise InvalidInputError(f"{name}: expected shape {shape}, got {arr.shape}")
+            out.append(arr)
+        return out
+
+    def _cols(self) -> tuple[int, int, int]:
+        return (self.nx, self.nu, self.nd)
+
+    def _rollout_call(self, n: int) -> _StackedCall:
+        """The evaluator of the rollout Jacobians at horizon ``n`` (module docstring: which one)."""
+        key = ("rollout", n)
+        pending = self._pending.get(n)
+        if pending is not None:
+            pid, future = pending
+            if pid != os.getpid():  # a forked child: the compile ran in the parent's worker thread
+                del self._pending[n]
+                self._calls.pop(key, None)
+            elif not future.done():
+                return self._calls[key]  # the VM until the library is ready
+            else:
+                del self._pending[n]
+                self._use_library(n, future)
+                return self._calls[key]
+        if key in self._calls:
+            return self._calls[key]
+        vm = self._mapped("rollout_jac", n)
+        self._calls[key] = _StackedCall(vm, n, self.nx, self._cols(), "vm")
+        if self.compiled is True or (self.compiled == "auto" and not codegen.compile_disabled()):
+            self._try_compiled(n, wait=self.compiled is True)
+        return self._calls[key]
+
+    def _try_compiled(self, n: int, *, wait: bool, quiet: bool = False) -> None:
+        """Install the compiled evaluator: from the cache, compiled now (``wait``) or in the background.
+
+        A failure is a notice and the VM stays, unless ``quiet`` (then it is raised).
+        """
+        vm = self._mapped("rollout_jac", n)
+        try:
+            fn = codegen.load_cached(vm, n)
+            if fn is None and wait:
+                fn = codegen.compile_function(vm, n)
+            elif fn is None:
+                self._pending[n] = (os.getpid(), codegen.compile_in_background(vm, n))
+                return
+        except codegen.UnsafeCacheError as exc:
+            if quiet:
+                raise
+            codegen.notice("unsafe cache", f"compiled code not loaded, the cache is not private: {exc}")
+            return
+        except codegen.CompileError as exc:
+            if quiet:
+                raise
+            codegen.notice(exc.reason, f"rollout Jacobians not compiled ({exc})")
+            return
+        self._calls[("rollout", n)] = _StackedCall(fn, n, self.nx, self._cols(), "compiled")
+
+    def _use_library(self, n: int, future) -> None:
+        """Load what a background compile produced (here, in the thread that evaluates the function)."""
+        try:
+            future.result()
+        except codegen.CompileError as exc:
+            codegen.notice(exc.reason, f"rollout Jacobians not compiled ({exc})")
+            return
+        self._try_compiled(n, wait=False)
+        self._pending.pop(n, None)  # loaded, or nothing left to wait for
+
+    def rollout_mode(self, n: int) -> str:
+        """How :meth:`rollout_jacobians` evaluates at horizon ``n`` now.
+
+        Parameters
+        ----------
+        n : int
+            Horizon N.
+
+        Returns
+        -------
+        str
+            ``"compiled"``, ``"vm"`` (CasADi's virtual machine), ``"vm, compiling"`` (a
+            background compile is under way) or ``"not built"`` (no call at this horizon yet).
+        """
+        n = positive_int("n", n)
+        if n in self._pending:
+            self._rollout_call(n)  # picks up a finished compile
+        call = self._calls.get(("rollout", n))
+        if call is None:
+            return "not built"
+        return call.mode + (", compiling" if n in self._pending else "")
+
+    def compile_rollouts(self, horizons, *, wait: bool = True) -> dict[int, str]:
+        """Compile the rollout Jacobians of these horizons now, ahead of a timed or a long run.
+
+        Parameters
+        ----------
+        horizons : int or iterable of int
+            Horizons N.
+        wait : bool, optional
+            Wait for the compiler (True) or compile in the background (False).
+
+        Returns
+        -------
+        dict of int to str
+            :meth:`rollout_mode` of each horizon afterwards.
+
+        Raises
+        ------
+        contractive_mpc.codegen.CompileError
+            No compiler, a failed compile, or a cache folder that cannot be written.
+        contractive_mpc.codegen.UnsafeCacheError
+            A cache folder or library that another user could write (nothing is loaded).
+        """
+        horizons = [horizons] if isinstance(horizons, (int, np.integer)) else list(horizons)
+        horizons = [positive_int("horizons", n) for n in horizons]
+        for n in horizons:
+            call = self._rollout_call(n)
+            if call.mode == "compiled":
+                continue
+            if n in self._pending:
+                if not wait:
+                    continue
+                self._pending.pop(n)[1].result()  # the background compile, finished here (or its error)
+            self._try_compiled(n, wait=wait, quiet=True)
+        return {n: self.rollout_mode(n) for n in horizons}

@@ -30,10 +30,11 @@ the tests and the tube lesson check the bound against the true remainder.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from .discretization import DiscreteModel
+from .discretization import DiscreteModel, check_finite_prediction, check_model_type, check_real
 from .errors import InvalidInputError
 from .validation import as_array, positive_float, positive_int
 
@@ -102,8 +103,7 @@ class Linearization:
 
 
 def _check_model(model) -> None:
-    if not isinstance(model, DiscreteModel):
-        raise TypeError(f"model: expected a DiscreteModel, got {type(model).__name__}")
+    check_model_type(model, DiscreteModel, "a DiscreteModel, e.g. DiscreteModel(Quadcopter())")
 
 
 def _input_sequence(u, model: DiscreteModel) -> np.ndarray:
@@ -131,6 +131,14 @@ def linearize(model: DiscreteModel, x, u, d=None) -> Linearization:
     -------
     Linearization
         Exact Jacobians at ``(x[i], u[i], d[i])`` and the residual of the trajectory.
+
+    Raises
+    ------
+    InvalidInputError
+        ``model`` not a :class:`DiscreteModel` (also a ``TypeError``), or an array of the
+        wrong shape or with NaN/inf.
+    NonFinitePredictionError
+        If ``F`` or its Jacobians overflow at a point of the trajectory.
     """
     _check_model(model)
     u = _input_sequence(u, model)
@@ -138,6 +146,7 @@ def linearize(model: DiscreteModel, x, u, d=None) -> Linearization:
     x = as_array("x", x, (n + 1, model.nx))
     d = np.zeros((n, model.nd)) if d is None else as_array("d", d, (n, model.nd))
     F, A, Bu, Bd = model.jacobians(x[:-1], u, d)
+    check_finite_prediction(x, n, F, A, Bu, Bd)
     return Linearization(x=x, u=u, d=d, A=A, B_u=Bu, B_d=Bd, residual=F - x[1:])
 
 
@@ -159,6 +168,16 @@ def linearize_rollout(model: DiscreteModel, x0, u, d=None) -> Linearization:
     -------
     Linearization
         With ``x`` the prediction and a residual that is exactly zero.
+
+    Raises
+    ------
+    InvalidInputError
+        ``model`` not a :class:`DiscreteModel` (also a ``TypeError``), or an array of the
+        wrong shape or with NaN/inf.
+    NonFinitePredictionError
+        If the prediction or its Jacobians overflow: a state far outside the model's range
+        (body rates of thousands of rad/s) diverges within the horizon. Raised here, before
+        anything downstream (the terminal weight's equilibrium, the solver) meets a NaN.
     """
     _check_model(model)
     x0 = as_array("x0", x0, (model.nx,))
@@ -166,6 +185,7 @@ def linearize_rollout(model: DiscreteModel, x0, u, d=None) -> Linearization:
     n = u.shape[0]
     d = np.zeros((n, model.nd)) if d is None else as_array("d", d, (n, model.nd))
     x, A, Bu, Bd = model.rollout_jacobians(x0, u, d)
+    check_finite_prediction(x, n, A, Bu, Bd)
     return Linearization(x=x, u=u, d=d, A=A, B_u=Bu, B_d=Bd, residual=np.zeros((n, model.nx)))
 
 
@@ -228,18 +248,21 @@ class RemainderBound:
         -------
         RemainderBound
         """
+        _check_model(model)
         nz, nx, nu = model.nz, model.nx, model.nu
         lower = as_array("lower", lower, (nz,))
         upper = as_array("upper", upper, (nz,))
         if np.any(upper < lower):
             raise InvalidInputError("upper: expected upper >= lower element-wise")
         n_samples = positive_int("n_samples", n_samples)
-        n_vertices = int(n_vertices)
-        if n_vertices < 0:
-            raise InvalidInputError(f"n_vertices: expected an integer >= 0, got {n_vertices}")
-        safety = positive_float("safety", safety)
+        if isinstance(n_vertices, (bool, np.bool_)) or not isinstance(n_vertices, (int, np.integer)) or n_vertices < 0:
+            raise InvalidInputError(f"n_vertices: expected an integer >= 0, got {n_vertices!r}")  # 2.7 is not 2
+        safety = positive_float("safety", check_real("safety", safety, "a factor >= 1"))
         if safety < 1.0:
             raise InvalidInputError(f"safety: expected a factor >= 1, got {safety}")
+        if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InvalidInputError(f"seed: expected an integer >= 0, got {seed!r}")
+        batch = positive_int("batch", batch)
         rng = np.random.default_rng(seed)
         vertices = np.where(rng.random((n_vertices, nz)) < 0.5, lower, upper)
         points = np.vstack([(lower + upper) / 2, rng.uniform(lower, upper, size=(n_samples, nz)), vertices])
@@ -251,6 +274,11 @@ class RemainderBound:
             H = model.hessians(z[:, :nx], z[:, nx : nx + nu], z[:, nx + nu :])
             M = np.maximum(M, np.abs(H).max(axis=0))
         return cls(M=safety * M, lower=lower, upper=upper, safety=safety)
+
+    @cached_property
+    def _rows(self) -> np.ndarray:
+        """``M`` as an (nx, nz * nz) C-contiguous matrix: ``bound`` is one matrix product with ``vec(dz dz^T)``."""
+        return np.ascontiguousarray(self.M.reshape(self.M.shape[0], -1))
 
     def bound(self, dz) -> np.ndarray:
         """Bound ``|R_1|`` for deviations inside a box.
@@ -264,9 +292,97 @@ class RemainderBound:
         -------
         numpy.ndarray, shape (..., nx)
             ``1/2 dz^T M_j dz`` for each component ``j``.
+
+        Notes
+        -----
+        Computed as ``1/2 M_rows vec(dz dz^T)``, one (nx, nz^2) matrix-vector product: 3 us
+        for the quadcopter against 6 us for the equivalent ``einsum`` (same value to
+        rounding, 1e-15 relative). Not validated: it is on the per-step path of the tube
+        controllers.
         """
         dz = np.asarray(dz, dtype=float)
-        return 0.5 * np.einsum("jab,...a,...b->...j", self.M, dz, dz)
+        if dz.ndim == 1:
+            return 0.5 * (self._rows @ np.multiply.outer(dz, dz).ravel())
+        return self.bound_many(dz.reshape(-1, dz.shape[-1])).reshape(*dz.shape[:-1], -1)
+
+    def bound_many(self, dz) -> np.ndarray:
+        """:meth:`bound` for K boxes at once.
+
+        Parameters
+        ----------
+        dz : array_like, shape (K, nz)
+            Non-negative half-widths, one box per row.
+
+        Returns
+        -------
+        numpy.ndarray, shape (K, nx)
+            Row ``k`` is ``bound(dz[k])``.
+        """
+        dz = np.asarray(dz, dtype=float)
+        outer = (dz[:, :, None] * dz[:, None, :]).reshape(dz.shape[0], -1)  # rows vec(dz_k dz_k^T)
+        return 0.5 * (outer @ self._rows.T)
+
+    @cached_property
+    def _tube_blocks(self) -> dict:
+        """Blocks of ``M`` for :meth:`tube_widths`, by the number of disturbance components."""
+        return {}
+
+    def _blocks(self, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The blocks of ``M`` that the outer tube needs, for ``nd`` disturbance components (computed once)."""
+        blocks = self._tube_blocks.get(nd)
+        if blocks is None:
+            nx, nz = self.M.shape[0], self.M.shape[1]
+            xs, ds = slice(0, nx), slice(nz - nd, nz)
+            half_xx = np.ascontiguousarray(0.5 * self.M[:, xs, xs].reshape(nx * nx, nx))  # 1/2 M_xx, rows (j, a)
+            half_cross = 0.5 * (self.M[:, xs, ds] + self.M[:, ds, xs].transpose(0, 2, 1))  # (nx_j, nx_a, nd)
+            half_dd = np.ascontiguousarray(0.5 * self.M[:, ds, ds].reshape(nx, nd * nd))
+            blocks = self._tube_blocks[nd] = (half_xx, np.ascontiguousarray(half_cross.reshape(nx * nx, nd)), half_dd)
+        return blocks
+
+    def tube_widths(self, A, B_d, disturbance_radius) -> np.ndarray:
+        """Half-widths of the outer tube along a linearization, with no input deviation.
+
+        The recursion of :func:`contractive_mpc.algorithms.tube.outer_tube`,
+
+            w_{i+1} = |A_i| w_i + |B_d,i| rho_i + bound((w_i, 0, rho_i)),    w_0 = 0,
+
+        with the bound split by blocks of ``M`` (``x`` and ``d`` rows and columns; the
+        input block meets a zero deviation):
+        ``bound = 1/2 w^T M_xx w + 1/2 w^T (M_xd + M_dx^T) rho + 1/2 rho^T M_dd rho``. Every
+        term linear in ``w`` or free of it is formed for all stages at once; what is left per
+        stage is ``G_i w + (1/2 M_xx w) w`` with ``G_i = |A_i| + cross_i``: three small
+        matrix-vector products.
+
+        Parameters
+        ----------
+        A : numpy.ndarray, shape (N, nx, nx)
+            ``A_i`` of (11).
+        B_d : numpy.ndarray, shape (N, nx, nd)
+            ``B_d,i`` of (11).
+        disturbance_radius : numpy.ndarray, shape (N, nd)
+            ``rho_d`` at each stage (non-negative).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N + 1, nx)
+            ``w_0 .. w_N``; equal to ``outer_tube`` to rounding (1e-15 relative, tested).
+        """
+        A = np.asarray(A, dtype=float)
+        B_d = np.asarray(B_d, dtype=float)
+        rho = np.asarray(disturbance_radius, dtype=float)
+        N, nx, nd = A.shape[0], A.shape[1], B_d.shape[2]
+        half_xx, half_cross, half_dd = self._blocks(nd)
+        # Stage terms without w: |B_d,i| rho_i + 1/2 rho_i^T M_dd,j rho_i, all stages in two products.
+        rho_outer = (rho[:, :, None] * rho[:, None, :]).reshape(N, -1)
+        free = np.einsum("ijd,id->ij", np.abs(B_d), rho) + rho_outer @ half_dd.T
+        G = np.abs(A) + (rho @ half_cross.T).reshape(N, nx, nx)  # the terms linear in w
+        width = np.zeros((N + 1, nx))
+        if N:
+            width[1] = free[0]  # w_0 = 0
+        for i in range(1, N):
+            w = width[i]
+            width[i + 1] = G[i] @ w + (half_xx @ w).reshape(nx, nx) @ w + free[i]
+        return width
 
     def contains(self, x, u, d) -> bool:
         """Whether the points ``(x, u, d)`` (rows) lie inside the envelope."""

@@ -400,3 +400,150 @@ def test_remainder_bound_contains_points_of_its_envelope_only(quad, quad_bound):
         assert not quad_bound.contains(*_split(out))
     both = np.stack([(lower + upper) / 2, upper + 1.0])
     assert not quad_bound.contains(*_split(both))  # one row outside is enough
+
+
+# --- the fast remainder bound and the outer tube (per-step path of the tube controllers) ------------------
+
+
+def _einsum_bound(M, dz):
+    """The definition, 1/2 dz^T M_j dz, as the package computed it before."""
+    return 0.5 * np.einsum("jab,...a,...b->...j", M, dz, dz)
+
+
+def test_bound_and_bound_many_equal_the_quadratic_form(quad_bound):
+    rng = np.random.default_rng(30)
+    dz = np.abs(rng.standard_normal((40, NZ))) * QUAD_RHO
+    ref = _einsum_bound(quad_bound.M, dz)
+    np.testing.assert_allclose(quad_bound.bound_many(dz), ref, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(quad_bound.bound(dz), ref, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(quad_bound.bound(dz.reshape(4, 10, NZ)), ref.reshape(4, 10, NX), rtol=1e-13, atol=0)
+    for k in range(0, 40, 7):
+        np.testing.assert_allclose(quad_bound.bound(dz[k]), ref[k], rtol=1e-13, atol=0)
+
+
+def _reference_tube(A, B_d, rho, bound):
+    """The outer tube recursion of algorithms/tube.py, stage by stage with the definition of the bound."""
+    N, nx = A.shape[0], A.shape[1]
+    nu = bound.M.shape[1] - nx - B_d.shape[2]
+    w = np.zeros((N + 1, nx))
+    for i in range(N):
+        r = _einsum_bound(bound.M, np.concatenate([w[i], np.zeros(nu), rho[i]]))
+        w[i + 1] = np.abs(A[i]) @ w[i] + np.abs(B_d[i]) @ rho[i] + r
+    return w
+
+
+@pytest.mark.parametrize("n", [1, 3, 10])
+def test_tube_widths_equal_the_stage_by_stage_recursion(dm, quad, quad_bound, n):
+    """RemainderBound.tube_widths (blocks of M, stage terms batched) equals the recursion w_{i+1} = |A_i| w_i +
+    |B_d,i| rho_i + bound((w_i, 0, rho_i)) to 1e-13, at disturbance radii that differ by stage."""
+    u, d = _random_inputs(quad, n, seed=31 + n)
+    x0 = np.zeros(NX)
+    x0[3:6], x0[9:12] = [1.0, -0.5, 0.2], [0.2, -0.1, 0.3]
+    lin = linearize_rollout(dm, x0, u, d)
+    rho = 1.0 + np.abs(lin.d)
+    ref = _reference_tube(lin.A, lin.B_d, rho, quad_bound)
+    np.testing.assert_allclose(quad_bound.tube_widths(lin.A, lin.B_d, rho), ref, rtol=1e-13, atol=0)
+    assert ref[-1].min() >= 0 and ref[-1].max() > 0.01  # a tube, not zeros
+
+
+def test_tube_widths_of_the_pendulum_with_an_asymmetric_bound(pend_dm, pend_bound):
+    """The cross term takes M_xd and M_dx separately: a bound matrix that is not symmetric gives the recursion too."""
+    rng = np.random.default_rng(32)
+    M = pend_bound.M + np.abs(rng.standard_normal(pend_bound.M.shape))  # not symmetric in (a, b)
+    bound = RemainderBound(M=M, lower=pend_bound.lower, upper=pend_bound.upper, safety=1.0)
+    lin = linearize_rollout(pend_dm, np.array([0.3, -0.2]), rng.uniform(-2, 2, (6, 1)), rng.uniform(-0.5, 0.5, (6, 1)))
+    rho = np.full((6, 1), 0.4)
+    np.testing.assert_allclose(bound.tube_widths(lin.A, lin.B_d, rho), _reference_tube(lin.A, lin.B_d, rho, bound),
+                               rtol=1e-13, atol=0)
+
+
+# --- argument checks and typed errors (issue 14) ----------------------------------------------------------
+
+
+def test_discrete_model_refuses_a_string_for_the_model_with_invalid_input_error_naming_model():
+    from contractive_mpc.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=r"^model: expected a contractive_mpc Model.*got str 'quad'"):
+        DiscreteModel("quad")
+    with pytest.raises(TypeError):  # a wrong type is also a TypeError
+        DiscreteModel("quad")
+
+
+def test_linearize_rollout_and_linearize_refuse_a_string_for_the_model(quad):
+    from contractive_mpc.errors import InvalidInputError
+
+    u = quad.equilibrium_input()[None]
+    with pytest.raises(InvalidInputError, match=r"^model: expected a DiscreteModel.*got str 'm'"):
+        linearize_rollout("m", np.zeros(NX), u)
+    with pytest.raises(InvalidInputError, match=r"^model: expected a DiscreteModel"):
+        linearize("m", np.zeros((2, NX)), u)
+    with pytest.raises(InvalidInputError, match=r"^model: expected a DiscreteModel"):
+        RemainderBound.from_envelope("m", np.zeros(NZ), np.ones(NZ))
+
+
+@pytest.mark.parametrize("Ts", ["0.1", b"0.1", True, [0.1], 0.1j])
+def test_discrete_model_refuses_a_sampling_period_that_is_not_a_real_number(quad, Ts):
+    """No silent coercion: "0.1" is a string, not a sampling period."""
+    from contractive_mpc.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=r"^Ts: expected a positive number of seconds, got"):
+        DiscreteModel(quad, Ts=Ts)
+
+
+@pytest.mark.parametrize("Ts", [1, 0.05, np.float64(0.1), np.float32(0.1), np.int64(1)])
+def test_discrete_model_accepts_a_real_sampling_period_of_any_numeric_type(quad, Ts):
+    assert DiscreteModel(quad, Ts=Ts, compiled=False).Ts == float(Ts)
+
+
+@pytest.mark.parametrize("compiled", ["yes", "True", 1, 0, None, "AUTO"])
+def test_discrete_model_refuses_an_unknown_compiled_mode(quad, compiled):
+    from contractive_mpc.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=r"^compiled: expected 'auto', True or False"):
+        DiscreteModel(quad, compiled=compiled)
+
+
+@pytest.mark.parametrize("kwargs, name", [(dict(n_vertices=2.5), "n_vertices"), (dict(n_vertices="8"), "n_vertices"),
+                                          (dict(n_vertices=-1), "n_vertices"), (dict(safety="2"), "safety"),
+                                          (dict(seed="a"), "seed"), (dict(seed=1.5), "seed"), (dict(batch=0), "batch")])
+def test_remainder_bound_refuses_non_integer_counts_and_non_numeric_factors(dm, kwargs, name):
+    from contractive_mpc.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=f"^{name}: expected"):
+        RemainderBound.from_envelope(dm, np.zeros(NZ), np.ones(NZ), n_samples=2, **kwargs)
+
+
+@pytest.mark.parametrize("rate", [1e5, 1e10, 1e300])
+def test_huge_body_rates_raise_non_finite_prediction_error_not_a_numpy_error(dm, quad, rate):
+    """A state whose RK4 prediction overflows is refused with the package's typed error, naming the step."""
+    from contractive_mpc.errors import NonFinitePredictionError
+
+    x0 = np.zeros(NX)
+    x0[9:12] = rate
+    u = np.tile(quad.equilibrium_input(), (3, 1))
+    assert not np.all(np.isfinite(dm.rollout_jacobians(x0, u, np.zeros((3, ND)))[0]))  # the raw map overflows
+    with pytest.raises(NonFinitePredictionError, match=r"not finite from x\[\d\] on"):
+        linearize_rollout(dm, x0, u)
+    with pytest.raises(NonFinitePredictionError, match="not finite"):
+        dm.rollout(x0, u)
+
+
+def test_linearize_along_a_trajectory_where_f_overflows_raises_non_finite_prediction_error(dm, quad):
+    from contractive_mpc.errors import NonFinitePredictionError
+
+    x = np.zeros((2, NX))
+    x[:, 9:12] = 1e300
+    with pytest.raises(NonFinitePredictionError, match="not finite"):
+        linearize(dm, x, quad.equilibrium_input()[None])
+
+
+def test_the_rollout_jacobians_check_shapes_because_they_read_memory_directly(dm, quad):
+    from contractive_mpc.errors import InvalidInputError
+
+    u = np.tile(quad.equilibrium_input(), (3, 1))
+    with pytest.raises(InvalidInputError, match=r"^d: expected shape \(3, 3\)"):
+        dm.rollout_jacobians(np.zeros(NX), u, np.zeros((3, 2)))
+    with pytest.raises(InvalidInputError, match=r"^x0: expected shape \(12,\)"):
+        dm.rollout_jacobians(np.zeros(NX + 1), u, np.zeros((3, 3)))
+    with pytest.raises(InvalidInputError, match=r"^u: expected shape"):
+        dm.jacobians(np.zeros((2, NX)), u, np.zeros((3, 3)))
