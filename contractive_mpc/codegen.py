@@ -89,6 +89,7 @@ import os
 import platform
 import shlex
 import shutil
+import signal
 import stat
 import subprocess
 import sys
@@ -410,13 +411,21 @@ _builds: set[Path] = set()  # build folders in use, removed at exit
 _state_lock = threading.Lock()
 
 
+def _kill(child: subprocess.Popen) -> None:
+    """Stop a compiler and every process it started (its own process group)."""
+    try:
+        if hasattr(os, "killpg"):
+            os.killpg(child.pid, signal.SIGKILL)  # the group id is the driver's pid (start_new_session)
+        else:
+            child.kill()
+    except OSError:
+        pass
+
+
 def _at_exit() -> None:
     with _state_lock:
         for child in list(_children):
-            try:
-                child.kill()
-            except OSError:
-                pass
+            _kill(child)
         for folder in list(_builds):
             shutil.rmtree(folder, ignore_errors=True)
 
@@ -472,8 +481,12 @@ def _run_compiler(command: list[str], source: Path, target: Path, *, nice: bool)
     argv = [*command, *CFLAGS, "-o", str(target), str(source), "-lm"]
     if nice and shutil.which("nice"):
         argv = ["nice", "-n", "10", *argv]  # a background compile yields the cores to the user's run
+    # Its own process group, so that _at_exit can stop the driver and what it started (cc1, as, ld) together;
+    # TMPDIR in the build folder, so that its temporary files go when the folder goes.
+    env = {**os.environ, "TMPDIR": str(target.parent)}
     try:
-        child = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        child = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                 env=env, start_new_session=hasattr(os, "killpg"))
     except OSError as exc:
         raise CompileError(f"{command[0]}: cannot be run ({exc.strerror or exc})") from exc
     with _state_lock:
@@ -481,7 +494,7 @@ def _run_compiler(command: list[str], source: Path, target: Path, *, nice: bool)
     try:
         output, _ = child.communicate(timeout=COMPILE_TIMEOUT)
     except subprocess.TimeoutExpired as exc:
-        child.kill()
+        _kill(child)
         child.communicate()
         raise CompileError(f"{command[0]}: no result after {COMPILE_TIMEOUT:.0f} s") from exc
     finally:

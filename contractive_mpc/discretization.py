@@ -438,13 +438,14 @@ class DiscreteModel:
         pending = self._pending.get(n)
         if pending is not None:
             pid, future = pending
+            # pop, not del: two threads sharing a model may both get here
             if pid != os.getpid():  # a forked child: the compile ran in the parent's worker thread
-                del self._pending[n]
+                self._pending.pop(n, None)
                 self._calls.pop(key, None)
             elif not future.done():
                 return self._calls[key]  # the VM until the library is ready
             else:
-                del self._pending[n]
+                self._pending.pop(n, None)
                 self._use_library(n, future)
                 return self._calls[key]
         if key in self._calls:
