@@ -114,7 +114,18 @@ def main(argv: list[str] | None = None) -> int:
     for line in machine_info():
         print("  " + line)
 
-    dm = DiscreteModel(Quadcopter(), Ts=0.1, substeps=2)
+    # The finite differences and linearize() run on CasADi's VM; linearize_rollout is timed on both the VM and the
+    # compiled library (DiscreteModel(compiled=True), compiled ahead: contractive_mpc/codegen.py).
+    dm = DiscreteModel(Quadcopter(), Ts=0.1, substeps=2, compiled=False)
+    dm_c = DiscreteModel(Quadcopter(), Ts=0.1, substeps=2, compiled=True)
+    t0 = time.perf_counter()
+    try:
+        modes = dm_c.compile_rollouts([3, 50])
+    except Exception as exc:  # no compiler, unsafe cache: the VM rows only
+        modes = {}
+        print(f"  compiled rows skipped: {type(exc).__name__}: {exc}")
+    else:
+        print(f"  rollout Jacobians compiled or loaded in {time.perf_counter() - t0:.1f} s: {modes}")
     rows = []
 
     for n, target_key in ((3, "N=3"), (50, "N=50")):
@@ -130,7 +141,10 @@ def main(argv: list[str] | None = None) -> int:
         fd_lr = timeit(lambda a=args_r: fd_linearize_rollout(*a), fd_reps, warmup=2)
         li = timeit(lambda a=args_l: linearize(*a), reps, warmup=50)
         fd_li = timeit(lambda a=args_l: fd_linearize(*a), fd_reps, warmup=2)
-        rows.append((f"linearize_rollout N={n}", lr, fd_lr, TARGETS_S[target_key], reps))
+        rows.append((f"linearize_rollout N={n} (VM)", lr, fd_lr, TARGETS_S[target_key], reps))
+        if modes.get(n) == "compiled":
+            lr_c = timeit(lambda a=(dm_c, x0, u, d): linearize_rollout(*a), reps, warmup=50)
+            rows.append((f"linearize_rollout N={n} (compiled)", lr_c, fd_lr, TARGETS_S[target_key], reps))
         rows.append((f"linearize N={n}", li, fd_li, TARGETS_S[target_key], reps))
         print(f"  first call at N={n} (builds the mapped CasADi functions): {first_call * 1e3:.1f} ms")
 
@@ -147,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     J = np.concatenate([exact.A, exact.B_u, exact.B_d], axis=2)
     rel = np.abs(J - fd).max() / np.abs(J).max()
 
-    header = f"{'case':<28}{'reps':>6}{'median us':>11}{'p90 us':>10}{'FD med us':>11}{'FD / exact':>11}" \
+    header = f"{'case':<36}{'reps':>6}{'median us':>11}{'p90 us':>10}{'FD med us':>11}{'FD / exact':>11}" \
              f"{'target us':>11}  result"
     print()
     print(header)
@@ -157,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         med, p90, fd_med = np.median(t), np.percentile(t, 90), np.median(t_fd)
         ok = med <= target
         failed |= not ok
-        print(f"{name:<28}{reps:>6}{fmt_us(med):>11}{fmt_us(p90):>10}{fmt_us(fd_med):>11}{fd_med / med:>11.1f}"
+        print(f"{name:<36}{reps:>6}{fmt_us(med):>11}{fmt_us(p90):>10}{fmt_us(fd_med):>11}{fd_med / med:>11.1f}"
               f"{target * 1e6:>11.0f}  {'PASS' if ok else 'FAIL'}")
     print()
     print("FD / exact: median time of central finite differences (A, B_u, B_d from 38 calls of DiscreteModel.step")

@@ -180,9 +180,10 @@ def section_maneuver(model, sc, rounds, steps) -> None:
         walls.append(time.perf_counter() - w)
         cpus.append(time.process_time() - c)
     note = f" ({res.error})" if res.error else ""
+    result = verdict(min(walls) <= MANEUVER_TARGET_S) + note if steps == RUN_STEPS else "n/a (shorter run)"
     table(["controller", "steps", "wall, best (s)", "wall, median (s)", "CPU, median (s)", "target", "result"],
           [["iterated, N = 3", steps, f"{min(walls):.2f}", f"{np.median(walls):.2f}", f"{np.median(cpus):.2f}",
-            f"<= {MANEUVER_TARGET_S:g} s", verdict(min(walls) <= MANEUVER_TARGET_S) + note]],
+            f"<= {MANEUVER_TARGET_S:g} s", result]],
           f"C. The {steps * sc.Ts:g} s maneuver of Sec. 5.1 flown by the iterated controller (built beforehand)")
 
 
