@@ -547,3 +547,21 @@ def test_the_rollout_jacobians_check_shapes_because_they_read_memory_directly(dm
         dm.rollout_jacobians(np.zeros(NX + 1), u, np.zeros((3, 3)))
     with pytest.raises(InvalidInputError, match=r"^u: expected shape"):
         dm.jacobians(np.zeros((2, NX)), u, np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize("controller, rate", [("plain", 1e20), ("tube", 1e20), ("ipopt", 1e5), ("ipopt", 1e20)])
+def test_a_controller_given_huge_body_rates_raises_non_finite_prediction_error(dm, quad, controller, rate):
+    """Issue 14: a yaw rate of 1e20 rad/s reached the terminal weight's equilibrium_near as NaN ("ValueError:
+    cannot convert float NaN to integer"), and the IPOPT baseline fell back silently at 1e5; the prediction is now
+    refused first, with the package's typed error."""
+    from contractive_mpc import PlainNMPC, TubeRobustNMPC
+    from contractive_mpc.baselines.ipopt import IpoptNMPC
+    from contractive_mpc.errors import NonFinitePredictionError
+
+    cls = {"plain": PlainNMPC, "tube": TubeRobustNMPC, "ipopt": IpoptNMPC}[controller]
+    ctrl = cls(dm, np.ones(NX), np.full(NU, 1e-3), horizon=3)
+    x = np.zeros(NX)
+    x[9:12] = rate
+    x_ref, u_ref = np.zeros((4, NX)), np.tile(quad.equilibrium_input(), (3, 1))
+    with pytest.raises(NonFinitePredictionError, match="not finite"):
+        ctrl.solve(x, x_ref, u_ref, np.zeros((3, ND)))
