@@ -4,10 +4,11 @@ Why
 ---
 CasADi evaluates a :class:`casadi.Function` in its virtual machine (VM). For the per-step
 rollout Jacobians of :class:`~contractive_mpc.discretization.DiscreteModel` the C code
-CasADi generates for the same function, compiled by gcc, is 12-14x faster per evaluation
-(quadcopter, measured on 2 cores: 280 -> 20 us at N = 3, 930 -> 60 us at N = 10,
-3900 -> 300 us at N = 50) and gives bit-identical results (see "Flags"). docs/design.md,
-decision 7 records the measurements and the choices below.
+CasADi generates for the same function, compiled by gcc, makes a call 6-11x faster
+(quadcopter, CPU time on 2 cores, same FunctionBuffer path: 265 -> 45 us at N = 3,
+850 -> 78 us at N = 10, 4340 -> 425 us at N = 50; ``benchmarks/bench_codegen.py``) and gives
+bit-identical results (see "Flags"). docs/design.md, decision 7 records the measurements
+and the choices below.
 
 What this module does
 ---------------------
@@ -55,14 +56,14 @@ at a probe point against the VM and discarded unless the results are identical.
 Flags
 -----
 ``-O1`` (:data:`CFLAGS`), chosen by measurement (``benchmarks/bench_codegen.py``): the
-generated code is straight-line scalar arithmetic, which -O1 already schedules; -O2, -O3
-and -Os ran within the noise of it (N = 3: 80, 81, 82, 79 us per call through the
-Function interface) and took 1.7-2x longer to compile (3.1 s at -O1, 5-6 s at -O2, 6-9 s at
--O3 on this machine, nearly independent of N: the horizon is a loop in the C code).
-``-ffp-contract=off`` forbids fused multiply-adds, so the compiled function rounds
-exactly as the VM does: the results are bit-identical (checked on 300 random points at
-N = 3 and 10), and switching from the VM to the library in the middle of a run changes
-no number.
+generated code is straight-line scalar arithmetic, which -O1 already schedules; -O3 was
+as fast (27.6 against 27.9 us per N = 3 evaluation), -O2 and -Os within the noise, and
+they took 1.5-2x longer to compile (compiler CPU 3.1 s at -O1 on an idle machine, 3.8 s
+against 5.7-5.9 s for -O2 and -O3 under load; nearly independent of N, the horizon being
+a loop in the C code). ``-ffp-contract=off`` forbids fused multiply-adds, so the compiled
+function rounds exactly as the VM does: the results are bit-identical (200 random points
+at N = 3, 10 and 50 in the benchmark, 25 per horizon in the tests), and switching from the
+VM to the library in the middle of a run changes no number.
 
 Notices
 -------

@@ -14,10 +14,11 @@ Evaluation (docs/design.md, decision 7)
 ---------------------------------------
 The per-step rollout Jacobians are one CasADi function per horizon (``mapaccum``), called
 through a ``casadi.FunctionBuffer`` that reads the numpy inputs and writes the outputs in
-place: about 4 us of call overhead, against about 90 us for ``Function.__call__`` with its
+place: about 4 us of call overhead, against 90-200 us for ``Function.__call__`` with its
 conversions to and from ``DM`` (N = 3, measured). Where a C compiler is present the same
-function runs as compiled C (:mod:`contractive_mpc.codegen`), 12-14x faster per
-evaluation and bit-identical to CasADi's virtual machine (VM):
+function runs as compiled C (:mod:`contractive_mpc.codegen`), 6-11x faster per call on
+the same path (10-14x against the former ``Function.__call__`` path) and bit-identical to
+CasADi's virtual machine (VM):
 
 * ``compiled="auto"`` (default): a library already in the cache is loaded at the first
   call of a horizon; otherwise the VM runs while the library is compiled in a background
