@@ -44,7 +44,6 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from . import codegen
 from .errors import InvalidInputError, NonFinitePredictionError
 from .models.base import Model
 from .validation import as_array, positive_float, positive_int
@@ -435,6 +434,10 @@ class DiscreteModel:
 
     def _rollout_call(self, n: int) -> _StackedCall:
         """The evaluator of the rollout Jacobians at horizon ``n`` (module docstring: which one)."""
+        # Imported here, off the per-step path: `import contractive_mpc` does not load the compiler
+        # machinery, and `python -m contractive_mpc.codegen` runs without a second copy of the module.
+        from . import codegen
+
         key = ("rollout", n)
         pending = self._pending.get(n)
         if pending is not None:
@@ -462,6 +465,8 @@ class DiscreteModel:
 
         A failure is a notice and the VM stays, unless ``quiet`` (then it is raised).
         """
+        from . import codegen
+
         vm = self._mapped("rollout_jac", n)
         try:
             fn = codegen.load_cached(vm, n)
@@ -484,6 +489,8 @@ class DiscreteModel:
 
     def _use_library(self, n: int, future) -> None:
         """Load what a background compile produced (here, in the thread that evaluates the function)."""
+        from . import codegen
+
         try:
             future.result()
         except codegen.CompileError as exc:
