@@ -11,7 +11,7 @@ since J^Delta is one vector expression (16.5 GB before); section 4 skips those c
 ``BIG_COMPILE_GB`` is available.
 
 Backends: sections 1 and 4 time every algorithm with both ways of reaching Clarabel, the
-package's default ``backend="direct"`` (``ClarabelProgram``: data updated in place) and
+package's default ``backend="direct"`` (``backends.direct``: data updated in place) and
 ``backend="cvxpy"`` (``Problem.solve`` every step), in the same run. The targets are judged
 on both.
 

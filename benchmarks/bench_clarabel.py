@@ -5,13 +5,14 @@ Run from the repository root::
     .venv/bin/python benchmarks/bench_clarabel.py            # both maneuvers, full length, about 2 min
     .venv/bin/python benchmarks/bench_clarabel.py --quick    # 100 steps of each
 
-1. Record: the iterated controller (Algorithm 2 around problem (22), N = 3, the package's defaults) flies
-   Sec. 5.1 (``climb_forward_land(0)``) and Sec. 5.2 (``spiral_descent(0)``); every Clarabel solve of the tube
-   problem is recorded as the data ``ClarabelProgram`` hands Clarabel (P, q, A, b; the sparsity patterns and
-   cones are fixed per controller).
+1. Record: the iterated controller (Algorithm 2 around problem (22), N = 3, the package's defaults but
+   ``qp_solver=None``, so that every pass reaches Clarabel) flies Sec. 5.1 (``climb_forward_land(0)``) and
+   Sec. 5.2 (``spiral_descent(0)``); every Clarabel solve of the tube problem is recorded as the data the
+   in-place adapter (``backends.inplace.ClarabelInPlace``) hands Clarabel (P, q, A, b; the sparsity patterns
+   and cones are fixed per controller).
 2. Replay: the recorded problems are solved again, in order, by one ``clarabel.DefaultSolver`` per setting
-   that is updated in place before each solve (exactly what ``ClarabelProgram`` does), with the package's
-   settings (``DEFAULT_SOLVER_OPTIONS`` plus presolve off) and ``iterative_refinement_max_iter`` set to
+   that is updated in place before each solve (exactly what the adapter does), with the package's
+   settings (``ClarabelInPlace.defaults`` plus presolve off) and ``iterative_refinement_max_iter`` set to
    10 (Clarabel's default), 2, 1 and 0 (refinement off). The settings are replayed in turn, problem by
    problem, so that load on the machine hits them alike.
 
@@ -38,28 +39,25 @@ SETTINGS = (10, 2, 1, 0)  # iterative_refinement_max_iter; 10 is Clarabel's defa
 def record(scenario, n_steps: int | None):
     """Fly the iterated controller and return the fixed problem structure and every solve's data."""
     from contractive_mpc import DiscreteModel, IteratedRobustNMPC, Quadcopter
-    from contractive_mpc.algorithms.clarabel_program import ClarabelProgram
     from contractive_mpc.simulation import simulate
 
+    # qp_solver=None: every pass goes to Clarabel (with the QP-first screening most would not).
     ctrl = IteratedRobustNMPC(DiscreteModel(Quadcopter()), scenario.Q, scenario.R, horizon=3,
-                              wind_bound=scenario.wind_bound)
+                              wind_bound=scenario.wind_bound, qp_solver=None)
+    program = ctrl._backend_impl.adapter  # backends.inplace.ClarabelInPlace
     solves: list = []
-    original = ClarabelProgram._data
+    original = program.clarabel_data
 
-    def recording(self):
-        out = original(self)
-        if self is ctrl._program:
-            solves.append(tuple(np.array(a, copy=True) if isinstance(a, np.ndarray) else a for a in out))
+    def recording():
+        out = original()
+        solves.append(tuple(np.array(a, copy=True) if isinstance(a, np.ndarray) else a for a in out))
         return out
 
-    ClarabelProgram._data = recording
+    program.clarabel_data = recording
     try:
         res = simulate(ctrl, scenario, n_steps=n_steps)
     finally:
-        ClarabelProgram._data = original
-    program = ctrl._program
-    if program is None:
-        raise RuntimeError("the controller did not use the direct backend (ClarabelProgram)")
+        del program.clarabel_data
     return program, solves, res
 
 
@@ -72,17 +70,17 @@ def replay(program, solves, max_iters) -> dict:
         for m in max_iters:
             if m not in solvers:
                 settings = clarabel.DefaultSettings()  # the controller's settings, refinement changed
-                for key in dir(program._settings):
+                for key in dir(program.settings):
                     if not key.startswith("_"):
                         try:
-                            setattr(settings, key, getattr(program._settings, key))
+                            setattr(settings, key, getattr(program.settings, key))
                         except (AttributeError, TypeError):
                             pass
                 settings.iterative_refinement_max_iter = m
                 settings.iterative_refinement_enable = m > 0
                 settings.verbose = False
-                P, A = program._matrices(P_values, A_values)
-                solvers[m] = clarabel.DefaultSolver(P, q, A, b, program._cones, settings)
+                P, A = program.matrices(P_values, A_values)
+                solvers[m] = clarabel.DefaultSolver(P, q, A, b, program.cones, settings)
             else:
                 solvers[m].update(P=P_values, q=q, A=A_values, b=b)
             start = time.perf_counter()

@@ -19,7 +19,7 @@ nothing. Sections:
    the iterated robust NMPC next to the paper's "three or four times";
 3. per-step time against the horizon (3 to 50) for every algorithm, and the ratio to IPOPT
    at the same N;
-4. modelling-layer overhead: wall time of one convex solve (``ClarabelProgram.solve`` on the
+4. modelling-layer overhead: wall time of one convex solve (``ctrl.optimize`` in place on the
    default direct backend, ``Problem.solve`` otherwise) against the time spent inside the
    solver and the solver's own report, and for IPOPT the step against CasADi's evaluations.
 
@@ -118,27 +118,26 @@ def instrument(ctrl) -> list:
     (``solve_via_data``); NaN where a solve produced none.
     """
     records: list[tuple[float, float, float]] = []
-    if not hasattr(ctrl, "_optimize"):
+    if not hasattr(ctrl, "optimize"):
         return records
     _time_solver_calls()
-    original = ctrl._optimize
+    original = ctrl.optimize
 
     def timed():
         n = len(_SOLVER_CALLS)
         t0 = time.perf_counter()
-        status = original()
+        outcome = original()
         wall = time.perf_counter() - t0
-        program = getattr(ctrl, "_program", None)
-        if getattr(ctrl, "backend", "cvxpy") == "direct" and program is not None:  # ClarabelProgram
-            own, call = program.solve_time, program.call_time
+        if getattr(ctrl, "backend", "cvxpy") == "direct":  # backends.direct: the solver driven in place
+            own, call = float("nan"), outcome.solver_time
         else:
             stats = ctrl.problem.solver_stats
             own = stats.solve_time if stats is not None and stats.solve_time is not None else float("nan")
             call = _SOLVER_CALLS[-1] if len(_SOLVER_CALLS) > n else float("nan")
         records.append((wall, float(own), call))
-        return status
+        return outcome
 
-    ctrl._optimize = timed
+    ctrl.optimize = timed
     return records
 
 
@@ -326,7 +325,7 @@ def section_overhead(model, n_steps) -> None:
             overhead = wall - call
             share = 100 * np.median(overhead / wall)
             direct = getattr(controller(label, N, model)[0], "backend", "") == "direct"
-            timed = "ClarabelProgram.solve" if direct else "Problem.solve"
+            timed = "optimize (in place)" if direct else "Problem.solve"
             rows.append([label, N, timed, fmt(np.median(wall)), fmt(np.nanmedian(own)), fmt(np.median(call)),
                          f"{fmt(np.median(overhead))} ms ({share:.0f} %)", fmt(r["median_ms"])])
     table(["algorithm", "N", "timed", "wall (ms)", "solver's own time (ms)", "solver call (ms)",

@@ -44,20 +44,12 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from .errors import InvalidInputError, NonFinitePredictionError
+from .errors import InvalidInputError, InvalidTypeError, NonFinitePredictionError
 from .models.base import Model
 from .validation import as_array, positive_float, positive_int
 
 #: Values of ``DiscreteModel(..., compiled=...)``.
 COMPILED_MODES = ("auto", True, False)
-
-
-class _InvalidTypeError(InvalidInputError, TypeError):
-    """An argument of the wrong type: an :class:`InvalidInputError` that is also a ``TypeError``.
-
-    ``except ValueError`` (the package's rule for bad input) and ``except TypeError`` (what
-    Python raises for a wrong type) both catch it.
-    """
 
 
 def check_real(name: str, value, what: str = "a number"):
@@ -83,7 +75,7 @@ def check_real(name: str, value, what: str = "a number"):
         Otherwise; the error is also a ``TypeError``.
     """
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise _InvalidTypeError(f"{name}: expected {what}, got {type(value).__name__} {value!r:.60}")
+        raise InvalidTypeError(f"{name}: expected {what}, got {type(value).__name__} {value!r:.60}")
     return value
 
 
@@ -96,7 +88,7 @@ def check_model_type(model, cls: type, expected: str):
         Also a ``TypeError``.
     """
     if not isinstance(model, cls):
-        raise _InvalidTypeError(f"model: expected {expected}, got {type(model).__name__} {model!r:.60}")
+        raise InvalidTypeError(f"model: expected {expected}, got {type(model).__name__} {model!r:.60}")
     return model
 
 
@@ -388,8 +380,9 @@ class DiscreteModel:
         B_u : numpy.ndarray, shape (N, nx, nu)
         B_d : numpy.ndarray, shape (N, nx, nd)
         """
-        x, u, d = (np.asarray(a, dtype=float) for a in (x, u, d))
-        n = x.shape[0] if x.ndim == 2 and x.shape[0] > 0 else 1
+        x = as_array("x", x, (None, self.nx))
+        u, d = as_array("u", u, (x.shape[0], self.nu)), as_array("d", d, (x.shape[0], self.nd))
+        n = x.shape[0] if x.shape[0] > 0 else 1
         x, u, d = self._buffers(("x", x, (n, self.nx)), ("u", u, (n, self.nu)), ("d", d, (n, self.nd)))
         key = ("jac", n)
         if key not in self._calls:

@@ -22,6 +22,10 @@ class ProblemTooLargeError(InvalidInputError, MemoryError):
     """
 
 
+class InvalidTypeError(InvalidInputError, TypeError):
+    """An argument has the wrong type (a string where a model is expected, ...); also a ``TypeError``."""
+
+
 class IllPosedTerminalWeightError(ContractiveMPCError, ValueError):
     """The Lyapunov equation (13) has no symmetric positive definite solution."""
 

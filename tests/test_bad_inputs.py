@@ -55,8 +55,6 @@ from contractive_mpc.models import Pendulum, PendulumParameters
 from contractive_mpc.scenarios import climb_forward_land, colored_wind, spiral_descent
 from contractive_mpc.simulation import SimulationResult, simulate
 
-DISC = pytest.mark.xfail(strict=True, reason="fix in discretization.py (another engineer)")
-LIN = pytest.mark.xfail(strict=True, reason="fix in linearization.py (another engineer)")
 GRADER = pytest.mark.xfail(strict=True, reason="fix in grader/ (another engineer)")
 
 NAN, INF = float("nan"), float("inf")
@@ -189,7 +187,7 @@ CASES = [
      r"^x: expected a numeric array of real numbers, got a complex array"),
     ("Quadcopter.f(bool u)", lambda: Quadcopter().f(np.zeros(12), np.ones(4, dtype=bool)), E, r"^u: .*bool array"),
     # --- discretization (another engineer)
-    ("DiscreteModel('quad')", lambda: DiscreteModel("quad"), E, r"^model: expected a contractive_mpc Model", DISC),
+    ("DiscreteModel('quad')", lambda: DiscreteModel("quad"), E, r"^model: expected a contractive_mpc Model"),
     ("DiscreteModel(Ts='0.1')", lambda: DiscreteModel(Quadcopter(), Ts="0.1"), E, r"^Ts: expected a positive"),
     ("DiscreteModel(Ts=True)", lambda: DiscreteModel(Quadcopter(), Ts=True), E, r"^Ts: expected a positive"),
     ("DiscreteModel(Ts=0)", lambda: DiscreteModel(Quadcopter(), Ts=0), E, r"^Ts: expected a positive"),
@@ -202,19 +200,18 @@ CASES = [
     ("step(d shape)", lambda: dm().step(np.zeros(12), hover()[1], np.zeros(2)), E, r"^d: expected shape \(3,\)"),
     ("rollout(u (nu,))", lambda: dm().rollout(np.zeros(12), hover()[1]), E, r"^u: expected shape \(any, 4\)"),
     ("rollout(x0 ragged)", lambda: dm().rollout([[0.0], [0.0, 1.0]], np.tile(hover()[1], (3, 1))), E, r"^x0: "),
-    ("jacobians(x str)", lambda: dm().jacobians("x", hover()[1], hover()[2]), E, r"^x: ", DISC),
+    ("jacobians(x str)", lambda: dm().jacobians("x", hover()[1], hover()[2]), E, r"^x: "),
     # --- linearization (another engineer)
     ("linearize_rollout('m')", lambda: linearize_rollout("m", np.zeros(12), np.tile(hover()[1], (3, 1))), E,
-     r"^model: expected a DiscreteModel", LIN),
-    ("linearize('m')", lambda: linearize("m", np.zeros((4, 12)), np.tile(hover()[1], (3, 1))), E, r"^model: ", LIN),
+     r"^model: expected a DiscreteModel"),
+    ("linearize('m')", lambda: linearize("m", np.zeros((4, 12)), np.tile(hover()[1], (3, 1))), E, r"^model: "),
     ("linearize_rollout(u str)", lambda: linearize_rollout(dm(), np.zeros(12), "u"), E, r"^u: "),
     ("RemainderBound.from_envelope(lower str)", lambda: RemainderBound.from_envelope(dm(), "lo", np.ones(19)), E,
      r"^lower: "),
     ("RemainderBound.from_envelope(n_vertices=2.5)",
-     lambda: RemainderBound.from_envelope(dm(), -np.ones(19), np.ones(19), n_vertices=2.5), E, r"^n_vertices: ",
-     LIN),
+     lambda: RemainderBound.from_envelope(dm(), -np.ones(19), np.ones(19), n_vertices=2.5), E, r"^n_vertices: "),
     ("RemainderBound.from_envelope(seed=-1)",
-     lambda: RemainderBound.from_envelope(dm(), -np.ones(19), np.ones(19), seed=-1), E, r"^seed: ", LIN),
+     lambda: RemainderBound.from_envelope(dm(), -np.ones(19), np.ones(19), seed=-1), E, r"^seed: "),
     # --- cost
     ("terminal_weight(A='A')", lambda: terminal_weight("A", np.zeros((12, 4)), sc().Q, sc().R), E, r"^A: "),
     ("terminal_weight(method='x')", lambda: terminal_weight(np.eye(12), np.zeros((12, 4)), sc().Q, sc().R, "x"), E,

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..linearization import linearize_rollout
+from ..threads import single_blas_thread
 from ..validation import as_array, choice, positive_float, positive_int
 from .plain import PlainNMPC
 from .result import SolveResult
@@ -78,6 +79,13 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
     values, ``controller.dual``) hold the last pass attempted, which is the accepted one
     unless a later pass was infeasible or failed.
     """
+    with single_blas_thread():  # the passes' small dense products gain nothing from BLAS threads
+        return _iterate(controller, x, x_ref, u_ref, d, max_iterations=max_iterations, tolerance=tolerance,
+                        u_init=u_init, bounds=bounds)
+
+
+def _iterate(controller, x, x_ref, u_ref, d, *, max_iterations, tolerance, u_init, bounds) -> SolveResult:
+    """Algorithm 2 at one instant; see :func:`iterate`."""
     start = time.perf_counter()
     if not isinstance(controller, PlainNMPC):
         raise InvalidInputError(f"controller: expected a problem class of the package (PlainNMPC or a subclass), "

@@ -45,6 +45,7 @@ from ..errors import (
     ProblemTooLargeError,
 )
 from ..linearization import Linearization, linearize_rollout
+from ..threads import single_blas_thread
 from ..validation import as_array, choice, positive_int, weight_matrix
 from . import describe as _describe
 from .backends import BACKENDS, IN_PLACE_SOLVERS, SCREEN_RTOL, ConeCheck, SolveOutcome, generic_check, make_backend
@@ -634,11 +635,12 @@ class PlainNMPC:
         """
         start = time.perf_counter()
         x, x_ref, u_ref, d = self._check_step_inputs(x, x_ref, u_ref, d)
-        u0 = self.warm_start(u_ref)
-        lin = linearize_rollout(self.model, x, u0, d)  # Step 1-2
-        bounds = self._instant_bounds(lin, x_ref, u_ref)
-        status, out = self._solve_linearized(lin, x_ref, u_ref, bounds)  # Step 3
-        result = self._result(status, out, lin, bounds, start, x=x, d=d, paths=(out["path"],))
+        with single_blas_thread():  # the step's small dense products gain nothing from BLAS threads
+            u0 = self.warm_start(u_ref)
+            lin = linearize_rollout(self.model, x, u0, d)  # Step 1-2
+            bounds = self._instant_bounds(lin, x_ref, u_ref)
+            status, out = self._solve_linearized(lin, x_ref, u_ref, bounds)  # Step 3
+            result = self._result(status, out, lin, bounds, start, x=x, d=d, paths=(out["path"],))
         self._previous = result.u
         return result
 

@@ -99,13 +99,9 @@ def outer_tube(lin: Linearization, remainder: RemainderBound, disturbance_radius
     numpy.ndarray, shape (N + 1, nx)
         Half-widths ``w_i``: ``|x_i - x^r_i| <= w_i`` for every admissible disturbance.
     """
-    N, nx = lin.horizon, lin.x.shape[1]
-    width = np.zeros((N + 1, nx))
-    no_input = np.zeros(lin.u.shape[1])  # the tube is taken under the linearization inputs themselves
-    for i in range(N):
-        r = remainder.bound(np.concatenate([width[i], no_input, disturbance_radius[i]]))
-        width[i + 1] = np.abs(lin.A[i]) @ width[i] + np.abs(lin.B_d[i]) @ disturbance_radius[i] + r
-    return width
+    # The recursion of the module docstring, under the linearization inputs themselves (no input
+    # deviation), in the bound's block form (RemainderBound.tube_widths; tested equal to the loop).
+    return remainder.tube_widths(lin.A, lin.B_d, disturbance_radius)
 
 
 class TubeRobustNMPC(ContractiveNMPC):

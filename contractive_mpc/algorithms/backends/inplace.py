@@ -128,16 +128,39 @@ class ClarabelInPlace(InPlaceSolver):
             except (TypeError, ValueError) as exc:
                 raise InvalidInputError(f"solver_options: CLARABEL setting {key!r} cannot be {value!r}: {exc}") from exc
 
-    def solve(self) -> RawSolution:
+    @property
+    def cones(self) -> list:
+        """Clarabel's cone list of the rows."""
+        return self._cones
+
+    @property
+    def settings(self):
+        """Clarabel's settings object (the package's defaults, your options, presolve off)."""
+        return self._settings
+
+    def clarabel_data(self) -> tuple:
+        """``(P_values, q, A_values, b, offset)`` as Clarabel takes them, from the Parameters now.
+
+        ``P_values`` are the nonzeros of the upper triangle and ``A_values`` those of ``-A``
+        (Clarabel's ``A x + s = b``), in the fixed patterns of :meth:`matrices`.
+        """
         c = self.compiled
         c.read_parameters()
         P_values, q, A_values, b, offset = c.form_values()
         P_values = np.zeros(0) if P_values is None else P_values[self._upper]
-        A_values = -A_values
+        return P_values, q, -A_values, b, offset
+
+    def matrices(self, P_values, A_values) -> tuple[sp.csc_array, sp.csc_array]:
+        """Clarabel's ``P`` (upper triangle) and ``A`` as sparse matrices from their nonzeros."""
+        c = self.compiled
+        return (sp.csc_array((P_values, *self._P_upper_pattern), shape=(c.n, c.n)),
+                sp.csc_array((A_values, *c.A_pattern), shape=(c.m, c.n)))
+
+    def solve(self) -> RawSolution:
+        P_values, q, A_values, b, offset = self.clarabel_data()
         start = time.perf_counter()
         if self._solver is None:
-            P = sp.csc_array((P_values, *self._P_upper_pattern), shape=(c.n, c.n))
-            A = sp.csc_array((A_values, *c.A_pattern), shape=(c.m, c.n))
+            P, A = self.matrices(P_values, A_values)
             self._solver = self._clarabel.DefaultSolver(P, q, A, b, self._cones, self._settings)
         else:
             self._solver.update(P=P_values, q=q, A=A_values, b=b)
