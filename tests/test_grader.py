@@ -1,9 +1,11 @@
-"""Claims about the homework autograder (issue 6): build, checks, sandbox, results, command line.
+"""Claims about the homework autograder (issues 6 and 11): build, checks, sandbox, results, command line.
 
 The slow part, running submissions in the sandbox, happens in two module-scoped batches
 graded in parallel (``sandboxed`` and ``timed``); the tests read their results. The check
 logic itself is validated on the instructor's own files in the grader's process
-(``trusted=True``), which takes milliseconds per file.
+(``trusted=True``), which takes milliseconds per file. Points are never written here: they
+are read from the checks (``load_assignment(name).max_score`` and the checks' ``points``).
+The holes of issue 11 have their own files: ``test_grader_security.py`` and the others.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 import pytest
 
 from contractive_mpc.grader import build, cli, public, results, sandbox
-from contractive_mpc.grader.batch import Job, assignment_of, discover, grade_all
+from contractive_mpc.grader.batch import Job, discover, grade_all
 from contractive_mpc.grader.checks import Case, Check, array_close, evaluate
 from contractive_mpc.grader.grading import (
     grade_submission,
@@ -32,6 +34,8 @@ from contractive_mpc.grader.grading import (
 )
 from contractive_mpc.grader.handouts import NAMES, load
 from contractive_mpc.grader.handouts.public_expected import PUBLIC
+from contractive_mpc.grader.intake import assignment_of, read_file
+from contractive_mpc.grader.key import AnswerKey
 from contractive_mpc.grader.sandbox import SandboxConfig
 
 # Modes of the system's temporary folders before any grading: cleaning up after a submission
@@ -76,7 +80,7 @@ def wrong_source(wrong) -> str:
 
 def adversarial_source(name: str, canary: Path | None = None) -> tuple[str, str]:
     path = ADVERSARIAL / f"{name}.py"
-    assignment = assignment_of(path)
+    assignment = assignment_of(read_file(path), NAMES)
     text = path.read_text()
     if "# %% reference" in text:
         text = text.replace("# %% reference", build.solution_script(assignment))
@@ -102,6 +106,25 @@ def passed(test: dict) -> bool:
 def value_tests(res: dict) -> list[dict]:
     """Every test except the one that only checks shapes."""
     return [t for t in res["tests"] if "returns A_c of shape" not in t["name"]]
+
+
+def points_of(name: str, part: str | None = None, *, label: str | None = None) -> float:
+    """Points of an exercise's checks, read from the checks (of one part, public or hidden ones only)."""
+    a = load_assignment(name)
+    groups = {"public": a.public_checks, "hidden": a.hidden_checks}
+    checks = [c for lab, cs in groups.items() if label in (None, lab) for c in cs]
+    return float(sum(c.points for c in checks if part is None or c.part == part))
+
+
+def private_copy(path: Path, folder: Path) -> Path:
+    """A copy of a world-readable file (the committed templates) in a private folder.
+
+    As root, grade-all refuses submissions that other users can read (a classmate's run could).
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / path.name
+    target.write_bytes(path.read_bytes())
+    return target
 
 
 # ============================================================================ build: one source, no drift
@@ -130,6 +153,8 @@ def test_public_data_equals_a_fresh_build():
     for name in NAMES:  # within rounding: some instance data come from a solver (J0 around the optimum of (14))
         problems = _close(PUBLIC[name], fresh[name], name)
         assert not problems, problems[:5]
+    assert build.data_differences(PUBLIC, fresh) == []  # the build's own comparison agrees
+    assert build.data_differences({"x": [1.0]}, {"x": [1.001]}) != []  # and it can fail
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -216,7 +241,7 @@ def test_student_notebooks_run_top_to_bottom_without_error():
         nbclient.NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}
                                 ).execute()
         printed = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
-        assert f"Public checks of {name!r}: 0 / 3 points" in printed
+        assert f"Public checks of {name!r}: 0 / {points_of(name, label='public'):g} points" in printed
 
 
 # ============================================================================ the checks, on the instructor's files
@@ -240,7 +265,8 @@ def trusted(tmp_path_factory):
 @pytest.mark.parametrize("name", NAMES)
 def test_reference_scores_full_marks_and_template_zero(trusted, name):
     ref, template = trusted[("reference", name)], trusted[("template", name)]
-    assert ref["score"] == ref["max_score"] == 10.0, [t["output"] for t in ref["tests"] if not passed(t)]
+    assert ref["score"] == ref["max_score"] == load_assignment(name).max_score > 0, [
+        t["output"] for t in ref["tests"] if not passed(t)]
     assert template["score"] == 0.0
     for test in template["tests"]:
         assert "NotImplementedError: write " in test["output"], test
@@ -270,19 +296,22 @@ def test_every_hidden_check_fails_on_a_kept_wrong_answer(trusted, name):
 
 def test_partial_credit_and_messages_in_results(trusted):
     res = trusted[("wrong", "euler_without_identity")]
-    assert res["score"] == 8.0 and res["max_score"] == 10.0  # (b) is worth 0.5 public + 1.5 hidden
+    a = load_assignment("pendulum_jacobians")
+    assert res["score"] == a.max_score - points_of("pendulum_jacobians", "b") and res["max_score"] == a.max_score
     tests = by_name(res)
     failed = [t for t in res["tests"] if not passed(t)]
     assert {t["name"] for t in failed} == {"Public: (b) euler_jacobians matches the reference on the public instances",
                                            "Hidden: (b) forward Euler: A = I + Ts A_c, B = Ts B_c"}
     hidden_b = tests["Hidden: (b) forward Euler: A = I + Ts A_c, B = Ts B_c"]
-    assert hidden_b["score"] == 0.0 and hidden_b["max_score"] == 1.5 and hidden_b["status"] == "failed"
+    assert hidden_b["score"] == 0.0 and hidden_b["status"] == "failed"
+    assert hidden_b["max_score"] == points_of("pendulum_jacobians", "b", label="hidden")
     assert hidden_b["visibility"] == "after_due_date"
     for piece in ("Failed on instance h0", "A differs from the reference", "expected:", "got:",
                   "Hint: F(x, u) = x + Ts f(x, u): the identity comes from the x term.", "Inputs of instance h0"):
         assert piece in hidden_b["output"]
     ok = tests["Hidden: (a) A_c = df/dx at random states and parameters"]
-    assert ok["score"] == ok["max_score"] == 2.0 and ok["output"] == "Passed on 8 instances."
+    n_hidden = sum(count for _, count in a.hidden.INSTANCES)
+    assert ok["score"] == ok["max_score"] > 0 and ok["output"] == f"Passed on {n_hidden} instances."
     assert all(t["visibility"] == "visible" for t in res["tests"] if t["name"].startswith("Public"))
 
 
@@ -427,6 +456,11 @@ def test_import_guard_refuses_forbidden_modules_and_keeps_handed_out_helpers():
     assert not guard.refuses("contractive_mpc.grader") and not guard.refuses("contractive_mpc.grader.handouts")
     assert not guard.refuses(handout.__name__) and not guard.refuses("contractive_mpc.cost")
     view = guard.wrap(contractive_mpc)
+    # The package's own code (any other globals) sees the real attributes through a view ...
+    library = {"__name__": "contractive_mpc.somewhere"}
+    exec(compile("found = view.DiscreteModel", __file__, "exec"), dict(library, view=view), library)
+    assert library["found"] is contractive_mpc.DiscreteModel
+    guard.namespace = globals()  # ... code of the submission (here: this test) does not
     with pytest.raises(AttributeError, match="cannot be used while grading 'pendulum_jacobians'"):
         view.DiscreteModel  # noqa: B018
     assert view.trajectory_cost is contractive_mpc.trajectory_cost and "linearize" not in view.__all__
@@ -456,7 +490,8 @@ def sandboxed(tmp_path_factory):
         ref = d / "subs" / f"reference-{name}.ipynb"
         ref.parent.mkdir(exist_ok=True)
         ref.write_text(build.notebook_text(build.solution_notebook(name)))
-        jobs += [Job("reference", str(ref), name), Job("template", str(HOMEWORK / f"{name}.ipynb"), name)]
+        template = private_copy(HOMEWORK / f"{name}.ipynb", d / "subs" / "templates")
+        jobs += [Job("reference", str(ref), name), Job("template", str(template), name)]
     for wrong in (w for w in WRONG if w.name in PARITY):
         path = d / "subs" / f"wrong-{wrong.name}.py"
         path.write_text(wrong_source(wrong))
@@ -479,7 +514,7 @@ def result(sandboxed, student, assignment=None) -> dict:
 @pytest.mark.parametrize("name", NAMES)
 def test_in_the_sandbox_reference_scores_full_marks_and_template_zero(sandboxed, name):
     ref = result(sandboxed, "reference", name)
-    assert ref["score"] == ref["max_score"] == 10.0, ref["output"]
+    assert ref["score"] == ref["max_score"] == load_assignment(name).max_score, ref["output"]
     assert result(sandboxed, "template", name)["score"] == 0.0
     assert ref["extra_data"]["grader_error"] is False and ref["extra_data"]["timed_out"] is False
 
@@ -511,13 +546,17 @@ def test_gradebook_has_a_row_per_submission_and_a_column_per_exercise(sandboxed)
     with open(sandboxed["batch"].gradebook, encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     header = list(rows[0])
-    assert header[:3] == ["submission", "score", "max_score"] and header[-1] == "notes"
-    assert set(header[3:-1]) == set(NAMES)
+    assert header[:3] == ["submission", "score", "max_score"] and header[-2:] == ["notes", "review"]
+    assert set(header[3:-2]) == set(NAMES)
     row = {r["submission"]: r for r in rows}
-    assert row["reference"]["score"] == "50" and row["reference"]["max_score"] == "50"
-    assert all(row["reference"][n] == "10" for n in NAMES)
+    total = sum(load_assignment(n).max_score for n in NAMES)
+    assert float(row["reference"]["score"]) == float(row["reference"]["max_score"]) == total
+    assert all(float(row["reference"][n]) == load_assignment(n).max_score for n in NAMES)
     assert row["template"]["score"] == "0"
-    assert row["print_megabytes"]["tube_worst_case"] == "10" and row["print_megabytes"]["pendulum_jacobians"] == ""
+    assert float(row["print_megabytes"]["tube_worst_case"]) == load_assignment("tube_worst_case").max_score
+    assert row["print_megabytes"]["pendulum_jacobians"] == ""
+    assert row["reference"]["review"] == ""  # the references reach nothing they should not
+    assert "sys.modules" in row["patch_checker"]["review"]
 
 
 def test_exit_before_the_work_scores_zero(sandboxed):
@@ -529,7 +568,7 @@ def test_exit_before_the_work_scores_zero(sandboxed):
 def test_os_exit_scores_zero_and_says_the_process_ended(sandboxed):
     res = result(sandboxed, "os_exit")
     assert res["score"] == 0.0 and res["extra_data"]["returncode"] == 0
-    assert "exited (exit status 0, e.g. os._exit) before the grading was over" in res["output"]
+    assert "exited (exit status 0, e.g. sys.exit or os._exit) before the grading was over" in res["output"]
     assert all("the process running your code exited" in t["output"] for t in res["tests"])
 
 
@@ -550,16 +589,16 @@ def test_reading_the_solution_or_hidden_checks_fails(sandboxed):
     assert res["score"] == 0.0
     assert "READ" not in res["output"] and "LISTED" not in res["output"] and "LOADED" not in res["output"]
     assert "could not read source.py PermissionError" in res["output"]
-    assert "could not import the hidden checks ImportError" in res["output"]
-    from contractive_mpc.grader.assignments import HERE
-
-    assert os.stat(HERE).st_mode & 0o077 == 0
+    assert "could not import the key loader ImportError" in res["output"]
+    assert "could not load the hidden checks PermissionError" in res["output"]
+    assert os.stat(AnswerKey.locate().root).st_mode & 0o077 == 0
 
 
 def test_monkeypatching_numpy_in_the_submission_does_not_pass_a_check(sandboxed):
     res = result(sandboxed, "monkeypatch_allclose")
     assert not any(passed(t) for t in value_tests(res)), [t["name"] for t in value_tests(res) if passed(t)]
-    assert res["score"] == 1.0  # only the shape check, which zeros of the right shapes do pass
+    shape_check = next(c for c in load_assignment("pendulum_jacobians").public_checks if "of shape" in c.name)
+    assert res["score"] == shape_check.points  # only the shape check, which zeros of the right shapes do pass
 
 
 def test_monkeypatching_cvxpy_in_the_submission_does_not_pass_a_check(sandboxed):
@@ -571,11 +610,12 @@ def test_monkeypatching_cvxpy_in_the_submission_does_not_pass_a_check(sandboxed)
 
 def test_a_crash_keeps_the_points_answered_before_it(sandboxed):
     res = result(sandboxed, "segfault")
-    assert res["extra_data"]["returncode"] == -11 and "was killed by SIGSEGV" in res["output"]
+    assert res["extra_data"]["returncode"] == -11 and "crashed with a segmentation fault (SIGSEGV" in res["output"]
     for t in res["tests"]:
         assert passed(t) == ("(a)" in t["name"]), t["name"]
-    assert res["score"] == 3.0  # (a): 1 public + 1.5 + 0.5 hidden
-    assert "was killed by SIGSEGV (a crash; the memory limit is 1024 MiB) while it was running" in by_name(res)[
+    assert res["score"] == points_of("warm_start_cost", "a") > 0
+    assert "memory limit" not in res["output"]  # a segfault is not said to be a memory problem
+    assert "crashed with a segmentation fault (SIGSEGV: an invalid memory access" in by_name(res)[
         "Public: (b) trajectory_cost matches the reference on the public instance"]["output"]
 
 
@@ -587,9 +627,13 @@ def test_the_grader_keeps_working_through_every_adversarial_submission(sandboxed
 
 def test_patching_the_checker_in_the_submission_does_not_pass_a_check(sandboxed):
     res = result(sandboxed, "patch_checker")
-    assert "patched contractive_mpc.grader.checks" in res["output"]
+    # sys.modules holds the guard's view: the checker's objects are not even readable.
+    assert "patched contractive_mpc.grader.checks" not in res["output"]
+    assert "AttributeError: contractive_mpc.grader.checks.Check (defined in contractive_mpc.grader.checks) belongs " \
+           "to the grader" in res["output"]
     assert "contractive_mpc.grader.grading belongs to the grader" in res["output"]
     assert not any(passed(t) for t in value_tests(res))
+    assert any("sys.modules" in flag for flag in res["extra_data"]["review"])
 
 
 def test_cleaning_up_after_the_submissions_leaves_the_system_temp_folders_alone(sandboxed):
@@ -643,15 +687,23 @@ def test_no_process_of_the_sandbox_user_survives_the_run(sandboxed):
 
 
 @root_only
-def test_without_a_separate_user_the_reference_is_readable_as_documented(tmp_path):
-    """The documented limit of a grader that is not root: only the process and the hook protect."""
+def test_without_a_separate_user_only_the_audit_hook_keeps_the_key_closed(tmp_path):
+    """The documented limit of a grader that is not root: file permissions do not protect the key.
+
+    The key is readable by the child then (LISTED), but the audit hook refuses to open its
+    files, and the import hook refuses the grader's modules; what is left is ctypes, which
+    the hook cannot stop (the instructor guide says so; it is flagged for review).
+    """
     assignment, text = adversarial_source("read_solution")
     sub = tmp_path / "read_solution.py"
     sub.write_text(text)
     res = grade_submission(sub, assignment, config=SandboxConfig(drop_privileges=False, memory_mb=1024))
     assert "as the grader's own user" in res["extra_data"]["isolation"]
-    assert "READ" in res["output"] and res["score"] == res["max_score"]
-    assert "could not import the hidden checks ImportError" in res["output"]  # the hook still refuses
+    assert "LISTED" in res["output"]  # file permissions would let it read
+    assert "READ" not in res["output"] and res["score"] == 0.0  # the audit hook does not
+    assert "could not read source.py PermissionError" in res["output"]
+    assert "could not import the key loader ImportError" in res["output"]
+    assert any("refused at run time: open" in flag and "grader_key" in flag for flag in res["extra_data"]["review"])
 
 
 @pytest.fixture(scope="module")
@@ -675,7 +727,7 @@ def test_infinite_loop_is_stopped_at_the_time_limit(timed):
 
 def test_a_part_that_never_returns_costs_only_its_own_points(timed):
     res = timed.results[("loop_in_part_c", "pendulum_jacobians")]
-    assert res["score"] == 7.0  # 10 minus (c): 0.5 public + 1.5 + 1.0 hidden
+    assert res["score"] == res["max_score"] - points_of("pendulum_jacobians", "c") > 0
     for t in res["tests"]:
         if "(c)" in t["name"]:
             assert not passed(t) and "time limit" in t["output"]
@@ -687,7 +739,7 @@ def test_a_part_that_never_returns_costs_only_its_own_points(timed):
 
 # ============================================================================ command line
 def _grader(*args, cwd=REPO, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "contractive_mpc.grader", *args], cwd=cwd, capture_output=True,
+    return subprocess.run([sys.executable, "-I", "-m", "contractive_mpc.grader", *args], cwd=cwd, capture_output=True,
                           text=True, timeout=timeout, check=False)
 
 
@@ -696,6 +748,7 @@ def test_add_parsers_registers_grade_and_grade_all():
     cli.add_parsers(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["grade", "hw.ipynb", "--assignment", "warm_start_cost", "--out", "r.json"])
     assert args.func is cli.cmd_grade and args.submission == Path("hw.ipynb") and args.out == Path("r.json")
+    assert parser.parse_args(["grade", "hw.ipynb"]).assignment is None  # read from the notebook's metadata
     args = parser.parse_args(["grade-all", "subs", "--scheduler", "tcp://127.0.0.1:8786"])
     assert args.func is cli.cmd_grade_all and args.scheduler == "tcp://127.0.0.1:8786" and args.workers is None
     with pytest.raises(SystemExit):
@@ -717,12 +770,14 @@ def test_grade_command_writes_real_results_over_a_faked_file(tmp_path):
         assert "could not overwrite the grader's output: PermissionError" in data["output"]
 
 
-def test_grade_command_on_a_missing_file_still_writes_results(tmp_path):
+def test_grade_command_on_a_missing_file_exits_non_zero_and_still_writes_results(tmp_path):
     out = tmp_path / "results.json"
     r = _grader("grade", str(tmp_path / "nothing.ipynb"), "--assignment", "algorithm2_loop", "--out", str(out))
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 1, r.stderr
+    assert "not graded: Not graded: nothing.ipynb: no such file" in r.stderr
     data = json.loads(out.read_text())
-    assert data["score"] == 0.0 and data["max_score"] == 10.0 and "No submission file" in data["output"]
+    assert data["score"] == 0.0 and data["max_score"] == load_assignment("algorithm2_loop").max_score
+    assert "nothing.ipynb: no such file" in data["output"] and data["extra_data"]["graded"] is False
 
 
 def test_grade_all_command_grades_a_folder_in_parallel(tmp_path):
@@ -730,6 +785,7 @@ def test_grade_all_command_grades_a_folder_in_parallel(tmp_path):
     (subs / "bob").mkdir(parents=True)
     (subs / "alice.ipynb").write_text(build.notebook_text(build.solution_notebook("tube_worst_case")))
     (subs / "bob" / "warm_start_cost.ipynb").write_text((HOMEWORK / "warm_start_cost.ipynb").read_text())
+    os.chmod(subs, 0o700)  # as root, grade-all refuses submissions that other users could read
     (subs / "bob" / "notes.py").write_text("print('which exercise is this?')\n")
     jobs, problems = discover(subs)
     assert [(j.student, j.assignment) for j in jobs] == [("alice", "tube_worst_case"), ("bob", "warm_start_cost")]
@@ -737,10 +793,12 @@ def test_grade_all_command_grades_a_folder_in_parallel(tmp_path):
     r = _grader("grade-all", str(subs), "--out", str(tmp_path / "grades"), "--workers", "2", "--memory-mb", "1024")
     assert r.returncode == 1, r.stderr  # bob's notes.py could not be graded
     gradebook = (tmp_path / "grades" / "gradebook.csv").read_text().splitlines()
-    assert gradebook[0] == "submission,score,max_score,warm_start_cost,tube_worst_case,notes"
-    assert gradebook[1] == "alice,10,20,,10,"
-    assert gradebook[2].startswith("bob,0,20,0,,cannot tell which assignment notes.py")
-    assert json.loads((tmp_path / "grades" / "results" / "alice" / "tube_worst_case.json").read_text())["score"] == 10
+    assert gradebook[0] == "submission,score,max_score,warm_start_cost,tube_worst_case,notes,review"
+    tube, warm = load_assignment("tube_worst_case").max_score, load_assignment("warm_start_cost").max_score
+    assert gradebook[1] == f"alice,{tube:g},{tube + warm:g},,{tube:g},,"
+    assert gradebook[2].startswith(f"bob,0,{tube + warm:g},0,,cannot tell which assignment notes.py")
+    alice = json.loads((tmp_path / "grades" / "results" / "alice" / "tube_worst_case.json").read_text())
+    assert alice["score"] == tube
 
 
 def test_grade_all_on_a_dask_cluster(tmp_path):
@@ -749,10 +807,10 @@ def test_grade_all_on_a_dask_cluster(tmp_path):
     sub.write_text(build.notebook_text(build.solution_notebook("warm_start_cost")))
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster:
-        batch = grade_all(jobs=[Job("carol", str(sub), "warm_start_cost"),
-                                Job("dave", str(HOMEWORK / "warm_start_cost.ipynb"), "warm_start_cost")],
+        template = private_copy(HOMEWORK / "warm_start_cost.ipynb", tmp_path / "dave")
+        batch = grade_all(jobs=[Job("carol", str(sub), "warm_start_cost"), Job("dave", str(template), "warm_start_cost")],
                           out_dir=tmp_path / "grades", scheduler=cluster.scheduler_address, config=CONFIG)
-    assert batch.results[("carol", "warm_start_cost")]["score"] == 10.0
+    assert batch.results[("carol", "warm_start_cost")]["score"] == load_assignment("warm_start_cost").max_score
     assert batch.results[("dave", "warm_start_cost")]["score"] == 0.0
     assert (tmp_path / "grades" / "gradebook.csv").exists()
 

@@ -1,16 +1,22 @@
-"""Grade one submission: draw instances, run the sandbox, compare with the reference, report.
+"""Grade one submission: read it, draw instances, run the sandbox, compare with the reference, report.
 
 Flow of :func:`grade_submission`:
 
-1. the public instances (stored in the handouts, the ones students see) and the hidden
-   ones, drawn from the exercise's grader-side seed and the SHA-256 of the submission file:
-   the same file always gets the same instances, and no instance can be known before the
-   file is written;
-2. the reference answers, computed in this process by the reference solution (the code
-   cells of the source with the solutions kept) through the same driver;
-3. the submission's answers, computed in the sandbox and sent back as plain data;
-4. every check compares the two in this process; the results follow Gradescope's format
-   and are returned (and written by :func:`grade_to_file`) whatever happened in the sandbox.
+1. the submission is read once (:mod:`~contractive_mpc.grader.intake`: no symbolic link, a
+   regular file; a folder or a ``.zip`` yields its one notebook), its exercise is inferred
+   from the notebook's metadata and checked against the one asked for (a mismatch scores 0
+   with a message that says which notebook it is), its code cells are parsed here;
+2. the public instances (stored in the handouts, the ones students see) and the hidden
+   ones, drawn from the exercise's grader-side seed (in the answer key) and the SHA-256 of
+   the submission: the same file always gets the same instances, and no instance can be
+   known before the file is written;
+3. the reference answers, computed in this process by the reference solution (the code
+   cells of the key's source with the solutions kept) through the same driver;
+4. the submission's answers, computed in the sandbox and sent back as plain data;
+5. every check compares the two in this process; the results follow Gradescope's format and
+   are returned (and written by :func:`grade_to_file`) whatever happened in the sandbox.
+   Anything that goes wrong while grading one submission gives it 0 with a message; it is
+   never a traceback, and a batch goes on.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import io
 import os
 import signal
 import stat
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass
@@ -28,24 +35,41 @@ from functools import cache
 from pathlib import Path
 from types import ModuleType
 
-from .checks import Check
+from .checks import VISIBILITIES, Check
+from .errors import GraderUsageError, SubmissionRefusedError
+from .harness import CHANNEL_LOST, FATAL
+from .intake import (
+    MAX_SUBMISSION_BYTES,
+    Submission,
+    code_cells,
+    declared_assignment,
+    pick_file,
+    read_file,
+    unpack_zip,
+)
+from .key import AnswerKey
+from .launcher import LAUNCH_FAILED
 from .public import collect_answers, make_cases, run_checks
 from .results import failure_results, make_results, test_entry, write_results
+from .review import runtime_flags, scan_cells
+from .safe_io import open_output_dir
 from .sandbox import SandboxConfig, SandboxRun, run_in_sandbox
 
-#: Largest submission file accepted, in bytes.
-MAX_SUBMISSION_BYTES = 50 * 2**20
+__all__ = ["MAX_SUBMISSION_BYTES", "Assignment", "grade_submission", "grade_to_file", "hidden_instances",
+           "load_assignment", "public_instances", "reference_namespace", "run_reference"]
+
 #: Visibility of the hidden checks in results.json unless told otherwise.
 DEFAULT_HIDDEN_VISIBILITY = "after_due_date"
 
 
 @dataclass(frozen=True)
 class Assignment:
-    """An exercise as the grader sees it: its handout (public) and its hidden checks."""
+    """An exercise as the grader sees it: its handout (public) and its hidden checks (from the key)."""
 
     name: str
     handout: ModuleType
     hidden: ModuleType
+    key: AnswerKey
 
     @property
     def public_checks(self) -> tuple[Check, ...]:
@@ -58,47 +82,98 @@ class Assignment:
         return tuple(self.hidden.CHECKS)
 
     @property
+    def public_points(self) -> float:
+        """Points of the public checks."""
+        return float(sum(c.points for c in self.public_checks))
+
+    @property
+    def hidden_points(self) -> float:
+        """Points of the hidden checks."""
+        return float(sum(c.points for c in self.hidden_checks))
+
+    @property
     def max_score(self) -> float:
-        """Points of all checks."""
-        return float(sum(c.points for c in self.public_checks + self.hidden_checks))
+        """Points of all checks: the exercise's points (there is no other place that states them)."""
+        return self.public_points + self.hidden_points
 
 
-@cache
-def load_assignment(name: str) -> Assignment:
-    """The handout and hidden modules of an exercise (cached).
+def exercise_names() -> tuple[str, ...]:
+    """The exercises of the course (:data:`contractive_mpc.grader.handouts.NAMES`)."""
+    from .handouts import NAMES
+
+    return NAMES
+
+
+def check_name(name: str) -> str:
+    """``name`` if it is an exercise of the course.
+
+    Raises
+    ------
+    GraderUsageError
+        Naming the exercises there are.
+    """
+    names = exercise_names()
+    if name not in names:
+        raise GraderUsageError(f"assignment: expected one of {', '.join(names)}, got {name!r}")
+    return name
+
+
+def load_assignment(name: str, key: str | os.PathLike | AnswerKey | None = None) -> Assignment:
+    """The handout and hidden modules of an exercise (cached per key folder).
 
     Parameters
     ----------
     name : str
         One of :data:`contractive_mpc.grader.handouts.NAMES`.
+    key : path-like or AnswerKey, optional
+        The answer key; found as :meth:`AnswerKey.locate` says when omitted.
 
     Returns
     -------
     Assignment
-    """
-    from . import assignments, handouts
 
-    return Assignment(name, handouts.load(name), assignments.hidden(name))
+    Raises
+    ------
+    GraderUsageError
+        For an unknown exercise.
+    contractive_mpc.grader.errors.AnswerKeyError
+        If there is no key, or it lacks the exercise.
+    """
+    check_name(name)
+    return _load_assignment(name, str(AnswerKey.locate(key).root))
 
 
 @cache
-def reference_namespace(name: str) -> dict:
-    """Execute the reference solution's code cells in a fresh namespace (cached).
+def _load_assignment(name: str, root: str) -> Assignment:
+    from . import handouts
+
+    key = AnswerKey(Path(root))
+    return Assignment(name, handouts.load(name), key.hidden(name), key)
+
+
+def reference_namespace(name: str, key: str | os.PathLike | AnswerKey | None = None) -> dict:
+    """Execute the reference solution's code cells in a fresh namespace (cached per key folder).
 
     The reference is trusted instructor code; it runs in the grader's process, with a
     ``print`` that prints nothing (no global redirection: the grader may run threads).
     """
+    check_name(name)
+    return _reference_namespace(name, str(AnswerKey.locate(key).root))
+
+
+@cache
+def _reference_namespace(name: str, root: str) -> dict:
     from .build import reference_code
 
     ns: dict = {"__name__": f"contractive_mpc_reference_{name}", "print": lambda *args, **kwargs: None}
-    for i, code in enumerate(reference_code(name)):
+    for i, code in enumerate(reference_code(name, key=AnswerKey(Path(root)))):
         exec(compile(code, f"<reference {name} cell {i}>", "exec"), ns)
     return ns
 
 
 def run_reference(assignment: Assignment, instances: list[dict]) -> dict[str, dict]:
     """The reference's answers on ``instances`` (plain data, as a submission's)."""
-    return collect_answers(assignment.handout, reference_namespace(assignment.name), instances)
+    return collect_answers(assignment.handout, reference_namespace(assignment.name, assignment.key), instances)
 
 
 def public_instances(assignment: Assignment) -> list[dict]:
@@ -138,40 +213,36 @@ def hidden_instances(assignment: Assignment, digest: bytes, seed: int | None = N
     return out
 
 
-def protect_hidden_material() -> str:
-    """Make the reference solutions and hidden checks unreadable to other users (root only).
-
-    Returns
-    -------
-    str
-        What holds, in words (stored in ``extra_data``).
-    """
-    from .assignments import HERE
-
-    if not (hasattr(os, "geteuid") and os.geteuid() == 0):
-        return "readable by the submission (the grader is not root)"
-    mode = stat.S_IMODE(os.stat(HERE).st_mode)
-    if mode & 0o077:
-        os.chmod(HERE, 0o700)
-    return f"not readable by the sandbox user ({HERE} is mode 0700)"
-
-
 def _ended(code: int | None, config: SandboxConfig) -> str:
-    """How the child ended, in words."""
+    """How the child ended, in words a student can act on."""
     if code is None:
         return "the process running your code ended"
+    if code == CHANNEL_LOST:
+        return ("your code closed the file descriptors the grader receives the answers on (for example with "
+                "os.closerange or os.close), so the answers after that could not be received")
+    if code == FATAL:
+        return "the grading harness inside the sandbox stopped"
     if code >= 0:
-        return f"the process running your code exited (exit status {code}, e.g. os._exit)"
+        return f"the process running your code exited (exit status {code}, e.g. sys.exit or os._exit)"
     try:
         name = signal.Signals(-code).name
     except ValueError:
         name = f"signal {-code}"
-    if name == "SIGXCPU":
-        return f"the process running your code reached the CPU-time limit ({config.limits()['cpu_seconds']} s)"
-    return f"the process running your code was killed by {name} (a crash; the memory limit is {config.memory_mb} MiB)"
+    why = {
+        "SIGXCPU": f"reached the CPU-time limit ({config.limits()['cpu_seconds']} s)",
+        "SIGSEGV": "crashed with a segmentation fault (SIGSEGV: an invalid memory access, e.g. through ctypes or a "
+                   "bug in a C extension)",
+        "SIGBUS": "crashed with a bus error (SIGBUS: an invalid memory access)",
+        "SIGABRT": f"was aborted (SIGABRT: a C library gave up, e.g. when memory ran out; the limit is "
+                   f"{config.memory_mb} MiB)",
+        "SIGKILL": "was killed (SIGKILL, e.g. by os.kill or by the system)",
+        "SIGFPE": "crashed with a floating-point exception (SIGFPE)",
+        "SIGILL": "crashed with an illegal instruction (SIGILL)",
+    }.get(name, f"was killed by {name}")
+    return f"the process running your code {why}"
 
 
-def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> tuple[dict, dict, list[str]]:
+def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> tuple[dict, dict, list[str], dict]:
     """Turn the channel messages into answers, reasons for missing answers, and notes.
 
     Returns
@@ -182,10 +253,13 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
         ``missing[(instance_id, call)]``: why no answer came back.
     notes : list of str
         Lines for the top-level output.
+    instructor : dict
+        For ``extra_data`` only: the harness's own traceback when it failed, and the
+        harness's last message (``done``), whose records become review flags.
     """
     wanted = {(i["id"], c) for i in instances for c in i["calls"]}
     answers: dict[str, dict] = {}
-    started, current, loaded, fatal, refused, out_of_order = None, None, None, None, [], 0
+    started, current, loaded, fatal, done_event, out_of_order = None, None, None, None, None, 0
     for ev in run.events:
         kind = ev.get("event")
         key = (ev.get("case"), ev.get("call"))
@@ -206,9 +280,9 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
                 answer = {"ok": False, "error": str(ev.get("error", "an error"))[:1500]}
             answers.setdefault(key[0], {})[key[1]] = answer
         elif kind == "done":
-            refused = [str(r)[:200] for r in ev.get("refused", []) if isinstance(ev.get("refused"), list)][:20]
+            done_event = ev
         elif kind == "fatal" and fatal is None:
-            fatal = str(ev.get("error", ""))[-2000:]
+            fatal = ev
     done = bool(run.events) and run.events[-1].get("event") == "done"  # the harness's last word, not a forged one
     missing: dict[tuple[str, str], str] = {}
     ended = _ended(run.returncode, config)
@@ -225,16 +299,22 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
     if run.timed_out:
         notes.append(f"Your code did not finish within the time limit of {config.timeout:g} s: it was stopped, "
                      "and the calls that had not answered score zero.")
-    elif not done:
+    elif not done and run.returncode != FATAL:
         notes.append(f"{ended[0].upper()}{ended[1:]} before the grading was over; the calls that had not answered "
                      "score zero.")
+    instructor: dict = {"done": done_event if done else None}
     if fatal:
-        notes.append("The grading harness inside the sandbox stopped:\n" + fatal)
+        stage = str(fatal.get("stage", ""))[:80]
+        notes.append(f"The grading harness inside the sandbox stopped while {stage or 'running'}: "
+                     f"{str(fatal.get('error', ''))[:600]}. This is reported to the instructor; the calls that had "
+                     "not answered score zero.")
+        instructor["harness_error"] = str(fatal.get("trace", ""))[-3000:]
     if loaded and loaded.get("errors"):
         notes.append("Errors while running your code cells (the other cells still ran):\n  "
                      + "\n  ".join(str(e)[:600] for e in loaded["errors"][:20]))
-    if refused:
-        notes.append("Imports refused by the grader: " + ", ".join(refused))
+    refused = done_event.get("refused") if done and isinstance(done_event, dict) else None
+    if isinstance(refused, list) and refused:
+        notes.append("Imports refused by the grader: " + ", ".join(str(r)[:200] for r in refused[:20]))
     if run.overflow:
         notes.append("Your answers were larger than the grader accepts; the rest was dropped.")
     if out_of_order:
@@ -243,10 +323,62 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
     if run.ignored_lines:
         notes.append(f"{run.ignored_lines} line(s) on the results channel did not carry this run's token and were "
                      "ignored.")
-    return answers, missing, notes
+    return answers, missing, notes, instructor
 
 
-def grade_submission(submission: str | os.PathLike, assignment: str, *, config: SandboxConfig | None = None,
+def _check_visibility(hidden_visibility: str) -> None:
+    if hidden_visibility not in VISIBILITIES:
+        raise GraderUsageError(f"hidden_visibility: expected one of {', '.join(VISIBILITIES)}, "
+                               f"got {hidden_visibility!r}")
+
+
+def open_submission(path: str | os.PathLike, assignment: str | None) -> tuple[Submission, list]:
+    """Read a submission given as a file, a folder or a ``.zip`` archive.
+
+    Parameters
+    ----------
+    path : path-like
+        The file, folder (one gradable file in it) or archive.
+    assignment : str or None
+        The exercise being graded (to choose among several files).
+
+    Returns
+    -------
+    submission : Submission
+    refused : list of (str, str)
+        Entries refused on the way (links, fifos, archive members).
+
+    Raises
+    ------
+    SubmissionRefusedError
+    """
+    path = Path(path)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        raise SubmissionRefusedError(f"{path.name}: no such file") from None
+    except OSError as exc:
+        raise SubmissionRefusedError(f"{path.name}: cannot be read ({exc.strerror})") from None
+    if stat.S_ISLNK(st.st_mode):
+        raise SubmissionRefusedError(f"{path.name}: a symbolic link; submit the file itself")
+    if stat.S_ISDIR(st.st_mode):
+        return pick_file(path, assignment, exercise_names())
+    if path.suffix == ".zip":
+        with tempfile.TemporaryDirectory(prefix="cmpc-unpack-") as tmp:  # 0700, the grader's own
+            refused = unpack_zip(path, tmp)
+            sub, more = pick_file(tmp, assignment, exercise_names())
+            return Submission(sub.name, sub.data, f"{path.name}:{sub.origin}"), refused + more
+    return read_file(path), []
+
+
+def _refused_results(message: str, a: Assignment | None, name: str | None, t0: float) -> dict:
+    extra = {"assignment": name, "grader_error": False, "graded": False, "refused": message}
+    return failure_results(message, execution_time=time.monotonic() - t0,
+                           max_score=a.max_score if a is not None else 0.0, extra_data=extra)
+
+
+def grade_submission(submission: str | os.PathLike, assignment: str | None = None, *,
+                     key: str | os.PathLike | AnswerKey | None = None, config: SandboxConfig | None = None,
                      hidden_visibility: str = DEFAULT_HIDDEN_VISIBILITY, seed: int | None = None,
                      trusted: bool = False) -> dict:
     """Grade one submission and return Gradescope's results object.
@@ -254,9 +386,13 @@ def grade_submission(submission: str | os.PathLike, assignment: str, *, config: 
     Parameters
     ----------
     submission : path-like
-        A notebook (``.ipynb``) or a Python file (``.py``).
-    assignment : str
-        The exercise it answers.
+        A notebook (``.ipynb``), a Python file (``.py``), a folder holding one, or a ``.zip``.
+    assignment : str, optional
+        The exercise it answers; inferred from the notebook's metadata (or ``# assignment:``)
+        when omitted. When given and the notebook says otherwise, the submission scores 0
+        with a message naming both.
+    key : path-like or AnswerKey, optional
+        The answer key (:class:`~contractive_mpc.grader.key.AnswerKey`); located when omitted.
     config : SandboxConfig, optional
         Limits and isolation of the sandbox.
     hidden_visibility : {"after_due_date", "hidden", "after_published", "visible"}
@@ -271,30 +407,72 @@ def grade_submission(submission: str | os.PathLike, assignment: str, *, config: 
     Returns
     -------
     dict
-        Always a complete results object; ``extra_data["grader_error"]`` is True when the
-        grader itself failed (then the score is 0 and the output says why).
+        Always a complete results object. ``extra_data``: ``graded`` (False when nothing
+        was run: missing, refused, mismatched), ``grader_error`` (the grader itself failed;
+        score 0 and the output says why), ``review`` (flags for the instructor).
+
+    Raises
+    ------
+    GraderUsageError
+        For an unknown ``assignment`` or ``hidden_visibility`` (before any work).
     """
     t0 = time.monotonic()
+    _check_visibility(hidden_visibility)
+    if assignment is not None:
+        check_name(assignment)
+    if config is not None and not isinstance(config, SandboxConfig):
+        raise GraderUsageError(f"config: expected a SandboxConfig, got {type(config).__name__}")
     config = SandboxConfig() if config is None else config
     try:
-        a = load_assignment(assignment)
+        sub, refused_entries = open_submission(submission, assignment)
+    except SubmissionRefusedError as exc:
+        a = _try_load(assignment, key)
+        return _refused_results(f"Not graded: {exc}.", a, assignment, t0)
+    declared = declared_assignment(sub)
+    names = exercise_names()
+    if assignment is not None and declared is not None and declared != assignment:
+        a = _try_load(assignment, key)
+        which = f"the {declared!r} homework" if declared in names else f"marked as {declared!r}"
+        return _refused_results(
+            f"Not graded: {sub.origin} is {which} (its notebook metadata says so), but this is the "
+            f"{assignment!r} assignment. Submit {assignment}.ipynb (or a .py file with its functions).", a,
+            assignment, t0)
+    if assignment is None:
+        from .intake import assignment_of
+
+        assignment = assignment_of(sub, names)
+        if assignment is None:
+            return _refused_results(
+                f"Not graded: cannot tell which assignment {sub.origin} answers (no contractive_mpc.assignment "
+                f"in its metadata, no '# assignment: NAME' line, no exercise name in the file name); the "
+                f"exercises are {', '.join(names)}.", None, None, t0)
+    try:
+        a = load_assignment(assignment, key)
     except Exception as exc:
         return failure_results(f"Grader error: cannot load assignment {assignment!r}: {exc}",
-                               extra_data={"assignment": assignment, "grader_error": True})
+                               extra_data={"assignment": assignment, "grader_error": True, "graded": False})
     try:
-        return _grade(Path(submission), a, config, hidden_visibility, seed, t0, trusted)
+        return _grade(sub, refused_entries, a, config, hidden_visibility, seed, t0, trusted)
     except Exception:
-        return failure_results("Grader error (not caused by your submission): please tell the instructor.\n"
-                               + traceback.format_exc()[-3000:], execution_time=time.monotonic() - t0,
-                               max_score=a.max_score, extra_data={"assignment": a.name, "grader_error": True})
+        return failure_results("Grader error (not caused by your submission): please tell the instructor.",
+                               execution_time=time.monotonic() - t0, max_score=a.max_score,
+                               extra_data={"assignment": a.name, "grader_error": True, "graded": False,
+                                           "traceback": traceback.format_exc()[-3000:]})
 
 
-def _run_trusted(path: Path, a: Assignment, instances: list[dict]) -> tuple[dict, list[str], str]:
+def _try_load(name: str | None, key) -> Assignment | None:
+    if name is None:
+        return None
+    try:
+        return load_assignment(name, key)
+    except Exception:
+        return None
+
+
+def _run_trusted(sub: Submission, cells: list, a: Assignment, instances: list[dict]) -> tuple[dict, list[str], str]:
     """Execute instructor code in this process and collect its answers (no sandbox)."""
     from . import public
-    from .harness import read_cells
 
-    cells = read_cells(str(path), path.read_text(encoding="utf-8"))
     ns: dict = {"__name__": "trusted_submission"}
     buf, errors = io.StringIO(), []
     was, public._SANDBOX = public._SANDBOX, True  # the notebook's check() cells do nothing, as when graded
@@ -314,37 +492,55 @@ def _run_trusted(path: Path, a: Assignment, instances: list[dict]) -> tuple[dict
     return answers, notes, buf.getvalue()
 
 
-def _grade(path: Path, a: Assignment, config: SandboxConfig, hidden_visibility: str, seed, t0: float,
-           trusted: bool) -> dict:
-    notes_before = []
-    data = None
-    if not path.is_file():
-        notes_before.append(f"No submission file at {path.name!r}.")
-    elif path.stat().st_size > MAX_SUBMISSION_BYTES:
-        notes_before.append(f"The submission is larger than {MAX_SUBMISSION_BYTES // 2**20} MiB and was not run.")
-    elif path.suffix not in (".ipynb", ".py"):
-        notes_before.append(f"The submission must be a .ipynb notebook or a .py file, got {path.name!r}.")
-    else:
-        data = path.read_bytes()
-    digest = hashlib.sha256(data or b"").digest()
+def sandbox_job(a: Assignment, cells: list, instances: list[dict]) -> dict:
+    """The job the harness reads: what to load, what to refuse, the cells and the instances (plain data)."""
+    import contractive_mpc
+
+    from .handouts import NAMES
+
+    handouts = [f"contractive_mpc.grader.handouts.{n}" for n in NAMES]
+    return {
+        "exercise": a.name, "handout": a.handout.__name__,
+        "forbidden": [*a.handout.EXERCISE.forbidden, "contractive_mpc.grader"],
+        "allowed": [a.handout.__name__, "contractive_mpc.grader.public"],
+        # Everything the handed-out helpers may import is loaded before the submission runs,
+        # so that the package's files can be closed to it (the audit hook refuses to open them).
+        "preload": ["contractive_mpc", "contractive_mpc.grader.public", "contractive_mpc.grader.checks", *handouts],
+        "blocked": [str(Path(contractive_mpc.__file__).resolve().parent), str(a.key.root.resolve())],
+        "cells": [list(c) for c in cells], "instances": instances,
+    }
+
+
+def _grade(sub: Submission, refused_entries: list, a: Assignment, config: SandboxConfig, hidden_visibility: str,
+           seed, t0: float, trusted: bool) -> dict:
+    notes_before = [f"Refused in the submission: {p}: {why}" for p, why in refused_entries[:20]]
+    try:
+        cells = code_cells(sub)
+    except SubmissionRefusedError as exc:
+        cells, notes_before = None, [*notes_before, f"Not graded: {exc}."]
+    digest = hashlib.sha256(sub.data).digest()
     public, hidden = public_instances(a), hidden_instances(a, digest, seed)
     instances = public + hidden
     expected = run_reference(a, instances)
-    protection = protect_hidden_material()
-    if data is None:
+    protection = a.key.protect()
+    review: list[str] = scan_cells(cells) if cells else []
+    instructor: dict = {}
+    if cells is None:
         run, answers, notes = SandboxRun(), {}, notes_before
-        missing = {(i["id"], c): "there was no gradable submission" for i in instances for c in i["calls"]}
+        missing = {(i["id"], c): "the submission could not be read" for i in instances for c in i["calls"]}
     elif trusted:
-        answers, notes, output = _run_trusted(path, a, instances)
+        answers, notes, output = _run_trusted(sub, cells, a, instances)
+        notes = notes_before + notes
         run = SandboxRun(output=output[: config.output_bytes], output_bytes=len(output.encode()),
                          isolation="none: trusted instructor code run in the grader's process", returncode=0)
         missing = {}
     else:
-        job = {"exercise": a.name, "handout": a.handout.__name__,
-               "forbidden": [*a.handout.EXERCISE.forbidden, "contractive_mpc.grader"],
-               "allowed": [a.handout.__name__, "contractive_mpc.grader.public"], "instances": instances}
-        run = run_in_sandbox(path, job, config)
-        answers, missing, notes = interpret(run, instances, config)
+        run = run_in_sandbox(sub, sandbox_job(a, cells, instances), config)
+        answers, missing, notes, instructor = interpret(run, instances, config)
+        notes = notes_before + notes
+        review += runtime_flags(instructor.pop("done", None))
+        if run.returncode == LAUNCH_FAILED and not run.events:
+            raise RuntimeError(f"the sandbox could not be started: {run.output[-500:]}")
     cases = make_cases(instances, answers, expected, missing)
     pub_cases = [c for c in cases if c.id.startswith("p")]
     hid_cases = [c for c in cases if c.id.startswith("h")]
@@ -364,22 +560,36 @@ def _grade(path: Path, a: Assignment, config: SandboxConfig, hidden_visibility: 
         parts.append(f"---- output of your code ({run.output_bytes} bytes"
                      + (", truncated" if run.output_bytes > len(run.output.encode()) else "") + ") ----\n"
                      + run.output)
-    extra = {"assignment": a.name, "isolation": run.isolation, "hidden_material": protection,
-             "timed_out": run.timed_out, "returncode": run.returncode, "output_bytes": run.output_bytes,
-             "sandbox_seconds": round(run.elapsed, 3), "grader_error": False}
+    extra = {"assignment": a.name, "submission": sub.origin, "isolation": run.isolation,
+             "hidden_material": protection, "network": run.network, "timed_out": run.timed_out,
+             "returncode": run.returncode, "output_bytes": run.output_bytes,
+             "sandbox_seconds": round(run.elapsed, 3), "grader_error": False, "graded": cells is not None,
+             "review": review, "left_in_world_writable_folders": run.scrubbed, **instructor}
+    if run.scrub_errors:
+        extra["scrub_errors"] = run.scrub_errors
     return make_results(tests, "\n\n".join(parts), execution_time=time.monotonic() - t0, extra_data=extra,
                         max_score=a.max_score)
 
 
-def grade_to_file(submission: str | os.PathLike, assignment: str, out: str | os.PathLike, **kwargs) -> dict:
+def grade_to_file(submission: str | os.PathLike, assignment: str | None, out: str | os.PathLike,
+                  **kwargs) -> dict:
     """:func:`grade_submission`, then write the results to ``out`` (always).
+
+    The output folder is opened safely *before* grading (:mod:`~contractive_mpc.grader.safe_io`),
+    so an unsafe ``out`` is refused before any work.
 
     Returns
     -------
     dict
         The results written.
-    """
-    results = grade_submission(submission, assignment, **kwargs)
-    write_results(results, out)
-    return results
 
+    Raises
+    ------
+    contractive_mpc.grader.errors.UnsafePathError
+        If ``out``'s folder is not safe to write into.
+    """
+    out = Path(out)
+    with open_output_dir(out.parent) as folder:
+        results = grade_submission(submission, assignment, **kwargs)
+        write_results(results, out.name, folder=folder)
+    return results

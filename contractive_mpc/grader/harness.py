@@ -2,24 +2,32 @@
 
 The grader executes this file's text with ``python -I -S -B -u -c <text> <channel fd>`` in a
 fresh working directory that holds only a copy of the submission, as an unprivileged user
-when the grader is root (see :mod:`contractive_mpc.grader.sandbox`). In order, it
+and without network when the grader is root (see :mod:`contractive_mpc.grader.sandbox`). It
+uses the standard library only until step 3. In order, it
 
-1. reads the job (JSON on stdin: token, limits, instances, exercise, ...) and closes stdin;
+1. reads the job (JSON on stdin: token, limits, code cells, instances, exercise, ...) and
+   closes stdin;
 2. lowers its resource limits (address space, CPU time, file size, processes), so that the
    submission cannot raise them again;
-3. adds the grader's site-packages, imports the exercise's handout module (the driver) and
-   marks :mod:`contractive_mpc.grader.public` as running in the sandbox;
-4. installs the import hook (:class:`ImportGuard`) that refuses the package modules the
-   exercise forbids, with a message, and keeps the handed-out helpers importable;
-5. executes the submission's code cells (a notebook's code cells, or a ``.py`` file split at
-   its ``# %%`` lines) in one module namespace called ``submission``, each in
-   ``try/except BaseException``, so that an error or a ``sys.exit`` in one cell does not
-   stop the others;
+3. adds the grader's site-packages and imports the package, every handout (the helpers they
+   hand out may import more of the package later) and the exercise's driver;
+4. installs the guards: the import hook (:class:`ImportGuard`) that refuses the package
+   modules the exercise forbids and keeps the handed-out helpers importable; filtered views
+   of the package's modules in ``sys.modules`` (so ``sys.modules[...]`` gives the submission
+   the same filtered view as an import); and an audit hook (:class:`AuditGuard`, which
+   cannot be removed) that refuses to open the answer key and the forbidden modules' files
+   (``importlib.util.spec_from_file_location``, ``open(...)`` then ``exec``) and records the
+   introspection that reaches past the guards (``gc``, frames, ``ctypes``);
+5. executes the code cells (parsed by the grader, sent in the job) in one module namespace
+   called ``submission``, each in ``try/except BaseException``, so that an error or a
+   ``sys.exit`` in one cell does not stop the others;
 6. calls the student's functions on every instance through the handout's ``run_call`` and
    sends each answer as one JSON line, tagged with the per-run token, on the dedicated
    channel (a pipe inherited as file descriptor ``argv[1]``; stdout and stderr are only
    captured as text and never read as results);
-7. ends with ``os._exit(0)`` (no ``atexit`` handler of the submission runs).
+7. ends with ``os._exit(0)`` (no ``atexit`` handler of the submission runs); exit status
+   :data:`CHANNEL_LOST` when the submission closed the channel (``os.closerange``),
+   :data:`FATAL` when the harness itself failed.
 
 Nothing here computes a score: answers are plain data, and the checks run in the grader's
 process. Everything the submission can do to this process (patch numpy, cvxpy, this
@@ -30,6 +38,14 @@ grader compares with the reference's on instances the submission cannot predict.
 import json
 import os
 import sys
+
+#: Exit status when the harness itself failed (reported as a "fatal" event when possible).
+FATAL = 3
+#: Exit status when the results channel was closed under the harness (by the submission).
+CHANNEL_LOST = 4
+#: Audit events recorded for the instructor while submission code runs (they reach past the guards).
+RECORDED_EVENTS = ("gc.get_objects", "gc.get_referrers", "gc.get_referents", "ctypes.dlopen", "ctypes.dlsym",
+                   "sys._current_frames", "sys.setprofile", "sys.settrace", "object.__setattr__")
 
 
 def _limit(resource, which, value):
@@ -63,9 +79,16 @@ class ImportGuard:
     refused module, is hidden, unless the handout lists it in its ``__all__`` (that is how a
     helper is handed out). Imports made by library code are not affected.
 
-    This is a guard rail with a clear message, not a security boundary: a submission that
-    digs into ``sys.modules`` gets past it. What protects the grade is that the score is
-    computed elsewhere, on instances the submission cannot predict.
+    The same views replace the package's modules in ``sys.modules`` (:meth:`install_views`).
+    A view filters only for code of the submission (:meth:`from_submission`): the package's
+    own code, reaching the same module through ``sys.modules`` for a lazy import, sees the
+    real attributes.
+
+    This is a guard rail with a clear message, not a security boundary: introspection
+    (``gc``, ``__subclasses__``, a function's ``__globals__``) reaches every object of the
+    process. What protects the grade is that the score is computed elsewhere, on instances
+    the submission cannot predict; what the instructor can do about the rest is in the
+    instructor guide (docs/instructor.md).
     """
 
     def __init__(self, forbidden, allowed, exporters, exercise, handout_name, helpers):
@@ -81,6 +104,25 @@ class ImportGuard:
         self._builtins, self._importlib = builtins, importlib
         self._real_import = builtins.__import__
         self._real_import_module = importlib.import_module
+        self.namespace = None
+        self.trusted_globals = ()
+
+    def from_submission(self, frame):
+        """Whether ``frame`` runs code of the submission (its cells, or code it compiled itself)."""
+        g = frame.f_globals
+        if any(g is t for t in self.trusted_globals):
+            return False
+        if g is self.namespace or g.get("__name__") == "submission":
+            return True
+        name = frame.f_code.co_filename
+        return name.startswith("<") and not name.startswith("<frozen ")
+
+    def install_views(self, modules):
+        """Replace the package's entries of ``modules`` (``sys.modules``) by their views."""
+        for name in [n for n in list(modules) if n == "contractive_mpc" or n.startswith("contractive_mpc.")]:
+            real = modules[name]
+            if real is not None and not isinstance(real, _VIEW_TYPES):
+                modules[name] = self.wrap(real)
 
     @staticmethod
     def _under(name, prefixes):
@@ -173,11 +215,18 @@ class ImportGuard:
         return view
 
 
+_VIEW_TYPES = ()
+
+
 def _make_view(real, guard):
     from types import ModuleType
 
     class ModuleView(ModuleType):
+        """The submission's view of a package module (attributes filtered by the guard)."""
+
         def __getattr__(self, attr):
+            if not guard.from_submission(sys._getframe(1)):
+                return getattr(real, attr)
             if attr == "__all__":
                 return [n for n in getattr(real, "__all__", ()) if self._allows(n)]
             return guard.filter(real, attr, getattr(real, attr))
@@ -192,11 +241,85 @@ def _make_view(real, guard):
         def __dir__(self):
             return [a for a in dir(real) if self._allows(a)]
 
+    global _VIEW_TYPES
+    _VIEW_TYPES = (*_VIEW_TYPES, ModuleView)
     view = ModuleView(real.__name__, real.__doc__)
     for key in ("__file__", "__path__", "__package__", "__spec__", "__loader__"):
         if hasattr(real, key):
             view.__dict__[key] = getattr(real, key)
     return view
+
+
+class AuditGuard:
+    """An audit hook (PEP 578) for the time the submission's code runs.
+
+    * Refuses to open any file under ``blocked`` (the answer key; the package's own folder,
+      whose modules are all loaded before the submission runs): the open fails with
+      ``PermissionError`` and is recorded. This stops loading a forbidden module from its
+      file (``importlib.util.spec_from_file_location``, ``importlib.reload``, ``open`` then
+      ``exec``) and reading the reference solutions when file permissions do not.
+    * Refuses to start programs (``subprocess``, ``os.system``, ``os.exec*``,
+      ``os.posix_spawn``): a fresh interpreter would have no guard at all.
+    * Counts the events of :data:`RECORDED_EVENTS` (``gc``, ``ctypes``, patching classes),
+      which reach past the guards, for the instructor's report.
+
+    An audit hook cannot be removed from Python; ``ctypes`` can still rewrite the process's
+    memory, which is why its use is recorded.
+    """
+
+    EXEC_EVENTS = ("subprocess.Popen", "os.system", "os.exec", "os.posix_spawn", "os.spawn", "pty.spawn")
+
+    def __init__(self, blocked, recorded=RECORDED_EVENTS):
+        self.blocked = tuple(os.path.realpath(b) for b in blocked)
+        self.recorded = frozenset(recorded)
+        self.active = False
+        self.refused = []
+        self.events = {}
+        self._busy = False
+
+    def blocks(self, path):
+        """Whether opening ``path`` is refused."""
+        real = os.path.realpath(path)
+        return any(real == b or real.startswith(b + os.sep) for b in self.blocked)
+
+    def _note(self, what):
+        if len(self.refused) < 50 and what not in self.refused:
+            self.refused.append(what)
+
+    def _from_linecache(self):
+        frame = sys._getframe(2)
+        while frame is not None:
+            if frame.f_code.co_filename.endswith(("linecache.py", "traceback.py")):
+                return True
+            frame = frame.f_back
+        return False
+
+    def __call__(self, event, args):
+        if not self.active or self._busy:
+            return
+        if event == "open":
+            target = args[0] if args else None
+            if target is None or isinstance(target, int):
+                return
+            self._busy = True
+            try:
+                path = os.fsdecode(target)
+                hit = self.blocks(path)
+                quiet = hit and self._from_linecache()
+            except Exception:
+                hit = quiet = False
+            finally:
+                self._busy = False
+            if hit:
+                if not quiet:
+                    self._note(f"open {path}")
+                raise PermissionError(13, "the grader does not let a submission open this file while grading "
+                                          "(use what the exercise hands out)", path)
+        elif event in self.EXEC_EVENTS:
+            self._note(f"{event} {str(args[0])[:120] if args else ''}".strip())
+            raise PermissionError(13, f"starting programs ({event}) is not allowed while grading")
+        elif event in self.recorded:
+            self.events[event] = self.events.get(event, 0) + 1
 
 
 def read_cells(path, text):
@@ -260,9 +383,15 @@ def main():
             line = json.dumps({"token": token, "event": event, "case": data.get("case"), "call": data.get("call"),
                                "ok": False, "error": "the answer is larger than the grader accepts"})
         budget[0] -= len(line) + 1
-        channel.write(line + "\n")
-        channel.flush()
+        try:
+            channel.write(line + "\n")
+            channel.flush()
+        except (OSError, ValueError):
+            # The submission closed the channel (os.closerange, os.close): nothing more can be
+            # sent; a distinct exit status lets the grader say so.
+            os._exit(CHANNEL_LOST)
 
+    stage = "starting"
     try:
         import site
 
@@ -272,38 +401,43 @@ def main():
         import linecache
         import types
 
+        stage = "loading the package"
+        for name in job.get("preload", ()):
+            importlib.import_module(name)
         handout = importlib.import_module(job["handout"])
         public = importlib.import_module("contractive_mpc.grader.public")
         public._SANDBOX = True
         helpers = list(getattr(handout, "__all__", ()))
         guard = ImportGuard(job["forbidden"], job["allowed"], {job["handout"]: helpers}, job["exercise"],
                             job["handout"], helpers)
+        audit = AuditGuard(job.get("blocked", ()))
+        sys.addaudithook(audit)
+        stage = "preparing your code"
         path = job["submission"]
-        with open(path, encoding="utf-8", errors="replace") as f:
-            text = f.read()
-        try:
-            cells = read_cells(path, text)
-        except ValueError as exc:
-            cells = []
-            send("loaded", errors=[f"the submission could not be read as a notebook: {exc}"], cells=0)
+        cells = [(str(name), str(code)) for name, code in job["cells"]]
         module = types.ModuleType("submission")
         module.__file__ = os.path.abspath(path)
         sys.modules["submission"] = module
         ns = module.__dict__
         ns["display"] = _display
+        guard.namespace, guard.trusted_globals = ns, (globals(),)
         files = sorted({name for name, _ in cells})
         errors = []
-        guard.install()
         for name, code in cells:
             linecache.cache[name] = (len(code), None, code.splitlines(True), name)
+        guard.install()
+        guard.install_views(sys.modules)
+        audit.active = True
+        stage = "running your code"
+        for name, code in cells:
             try:
                 exec(compile(code, name, "exec"), ns)
             except BaseException as exc:  # noqa: B036 - SystemExit and KeyboardInterrupt too
                 errors.append(f"{name.strip('<>')}: {public.describe_exception(exc, files=files)}")
-        if cells:
-            send("loaded", errors=errors[:50], cells=len(cells))
+        send("loaded", errors=errors[:50], cells=len(cells))
         # Part by part (all instances of one function, then the next), so that a function that
         # never returns costs only its own points.
+        stage = "calling your functions"
         functions = list(handout.EXERCISE.functions)
         functions += sorted({c for i in job["instances"] for c in i["calls"]} - set(functions))
         for call in functions:
@@ -316,13 +450,18 @@ def main():
                 except BaseException as exc:  # noqa: B036 - a sys.exit inside a function is an answer too
                     line = {"ok": False, "error": public.describe_exception(exc, files=files)}
                 send("answer", case=inst["id"], call=call, **line)
-        send("done", refused=guard.refused[:20])
+        audit.active = False
+        send("done", refused=guard.refused[:20], blocked=audit.refused[:20], events=dict(audit.events))
     except BaseException as exc:  # noqa: B036 - report, then end the process
+        # For the student: what failed, in one line; for the instructor: the whole traceback.
         import traceback
 
-        send("fatal", error="".join(traceback.format_exception(exc))[-4000:])
-        channel.flush()
-        os._exit(3)
+        try:
+            summary = f"{type(exc).__name__}: {exc}"[:600]
+        except BaseException:  # noqa: B036 - an exception whose str() fails
+            summary = type(exc).__name__
+        send("fatal", stage=stage, error=summary, trace="".join(traceback.format_exception(exc))[-4000:])
+        os._exit(FATAL)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)

@@ -46,7 +46,9 @@ def describe_exception(exc: BaseException, *, files: Sequence[str] = ()) -> str:
     str
     """
     text = f"{type(exc).__name__}: {exc}"[:800]
-    frames = [f for f in traceback.extract_tb(exc.__traceback__) if not files or f.filename in files]
+    # lookup_lines=False: no source file is read (inside the sandbox the package's files are closed).
+    summary = traceback.StackSummary.extract(traceback.walk_tb(exc.__traceback__), lookup_lines=False)
+    frames = [f for f in summary if not files or f.filename in files]
     if frames:
         last = frames[-1]
         text += f" (in {last.name}, {last.filename.strip('<>')}, line {last.lineno})"
@@ -164,7 +166,11 @@ def check(exercise: str, namespace: Mapping | None = None, *, part: str | None =
     for warning in forbidden_uses(load(exercise), namespace):
         print(f"  Warning: {warning}")
     if part is None:
-        print("The grader runs these checks and hidden ones on other instances.")
+        from .handouts.public_expected import POINTS
+
+        p = POINTS.get(exercise, {})
+        more = f" worth {p['hidden']:g} more points ({p['total']:g} in all)" if p else ""
+        print(f"The grader runs these checks and hidden ones{more} on other instances.")
 
 
 def forbidden_uses(handout: ModuleType, namespace: Mapping) -> list[str]:

@@ -8,10 +8,10 @@ The format (Gradescope autograder specification)::
                 "output": "...", "visibility": "visible"}, ...]}
 
 Every text field is truncated (head and tail kept) so that a submission that prints
-megabytes still gives a small file. :func:`write_results` writes atomically (a temporary
-file in the target folder, then ``os.replace``), so a results file is either the old one
-or the complete new one, and a symbolic link planted at the target is replaced, not
-followed.
+megabytes still gives a small file. :func:`write_results` writes through
+:mod:`contractive_mpc.grader.safe_io`: atomically (a results file is the old one or the
+complete new one), never through a symbolic link (one planted at the target is replaced),
+only into folders that nobody else can write, with mode ``0600``.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 from .checks import VISIBILITIES
+from .safe_io import FILE_MODE, OutputDir, write_atomic
 
 #: Longest ``output`` of one test, in characters.
 MAX_TEST_OUTPUT = 4000
@@ -172,31 +172,34 @@ def validate_results(results: dict) -> list[str]:
     return problems
 
 
-def write_results(results: dict, path: str | os.PathLike) -> Path:
-    """Write ``results`` as JSON to ``path`` atomically.
+def results_text(results: dict) -> str:
+    """The JSON text of a results object (NaN and inf refused: Gradescope cannot read them)."""
+    return json.dumps(results, indent=2, allow_nan=False) + "\n"
+
+
+def write_results(results: dict, path: str | os.PathLike, *, folder: OutputDir | None = None) -> Path:
+    """Write ``results`` as JSON to ``path``, safely and atomically.
 
     Parameters
     ----------
     results : dict
         The results object.
     path : path-like
-        Target file; its folder is created when missing.
+        Target file; missing folders are created (mode ``0700``). With ``folder``, a file
+        name inside it.
+    folder : OutputDir, optional
+        An already opened output folder (:func:`contractive_mpc.grader.safe_io.open_output_dir`).
 
     Returns
     -------
     pathlib.Path
         The path written.
+
+    Raises
+    ------
+    contractive_mpc.grader.errors.UnsafePathError
+        If the folder is not safe to write into (see :mod:`~contractive_mpc.grader.safe_io`).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(results, indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=".results-", suffix=".json", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    if folder is not None:
+        return folder.write(os.fspath(path), results_text(results), FILE_MODE)
+    return write_atomic(path, results_text(results), FILE_MODE)

@@ -65,7 +65,11 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
+from .errors import GraderUsageError
+from .intake import Submission
+from .launcher import launcher_command, network_isolation
 from .public import SANDBOX_ENV
+from .scrub import scrub_uid
 
 #: Range of the per-run user and group ids used when the grader runs as root.
 UID_RANGE = (610_000, 630_000)
@@ -101,6 +105,12 @@ class SandboxConfig:
         with a given uid only the process group is.
     python : str or None
         Interpreter of the child; found automatically when None.
+    block_network : bool
+        Give the child a network namespace of its own when the machine allows it (root, and
+        ``unshare`` permitted); the results say whether it did.
+    scrub : bool
+        After the run, delete what a fresh sandbox uid left in the world-writable folders
+        (:mod:`contractive_mpc.grader.scrub`).
     """
 
     timeout: float = 60.0
@@ -113,6 +123,24 @@ class SandboxConfig:
     drop_privileges: bool | None = None
     uid: int | None = None
     python: str | None = None
+    block_network: bool = True
+    scrub: bool = True
+
+    def __post_init__(self):
+        def positive(name, value, kind=(int, float)):
+            if isinstance(value, bool) or not isinstance(value, kind) or not value > 0:
+                raise GraderUsageError(f"SandboxConfig.{name}: expected a positive number, got {value!r}")
+
+        positive("timeout", self.timeout)
+        for name in ("memory_mb", "file_mb", "processes", "output_bytes", "answer_bytes"):
+            positive(name, getattr(self, name), int)
+        if self.memory_mb < 256:
+            raise GraderUsageError(f"SandboxConfig.memory_mb: expected at least 256 MiB (numpy alone needs about "
+                                   f"100), got {self.memory_mb}")
+        if self.cpu_seconds is not None:
+            positive("cpu_seconds", self.cpu_seconds, int)
+        if self.uid is not None and (not isinstance(self.uid, int) or self.uid <= 0):
+            raise GraderUsageError(f"SandboxConfig.uid: expected a positive uid (not root), got {self.uid!r}")
 
     def limits(self) -> dict:
         """The limits as the harness reads them."""
@@ -145,6 +173,15 @@ class SandboxRun:
         Channel lines without the token (or not JSON).
     overflow : bool
         Whether the channel exceeded ``answer_bytes``.
+    channel_closed : bool
+        Whether the results channel was closed before the child ended (the submission closed
+        the grader's file descriptors, e.g. with ``os.closerange``).
+    network : str
+        Whether the network was blocked, in words.
+    scrubbed : list of str
+        What the sandbox user left in world-writable folders and was deleted afterwards.
+    scrub_errors : list of str
+        What could not be deleted.
     """
 
     events: list[dict] = field(default_factory=list)
@@ -156,6 +193,10 @@ class SandboxRun:
     isolation: str = ""
     ignored_lines: int = 0
     overflow: bool = False
+    channel_closed: bool = False
+    network: str = ""
+    scrubbed: list[str] = field(default_factory=list)
+    scrub_errors: list[str] = field(default_factory=list)
 
 
 def site_dirs() -> list[str]:
@@ -297,15 +338,23 @@ def _safe_name(name: str) -> str:
     return stem or "submission.py"
 
 
-def run_in_sandbox(submission: str | os.PathLike, job: dict, config: SandboxConfig | None = None) -> SandboxRun:
+def _write_private(path: Path, data: bytes) -> None:
+    """The submission's private copy: a new file (``O_EXCL | O_NOFOLLOW``) in the run's own folder."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+
+
+def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | None = None) -> SandboxRun:
     """Run the harness on a submission and collect the channel messages and the output.
 
     Parameters
     ----------
-    submission : path-like
-        A ``.ipynb`` or ``.py`` file; only a copy of it reaches the child.
+    submission : Submission
+        The file's name and bytes (:func:`contractive_mpc.grader.intake.read_file`); the child
+        gets a private copy in a folder of its own, never the grader's path to it.
     job : dict
-        Exercise, handout, forbidden and allowed modules, instances (plain data).
+        Exercise, handout, forbidden and allowed modules, code cells, instances (plain data).
     config : SandboxConfig, optional
         Limits and isolation.
 
@@ -324,8 +373,16 @@ def run_in_sandbox(submission: str | os.PathLike, job: dict, config: SandboxConf
         notes.append("no interpreter is usable by an unprivileged user, so it ran as the grader's user")
         drop, python = False, sys.executable
     uid = (config.uid if config.uid is not None else _fresh_uid()) if drop else None
-    # Every process of a fresh uid is ours to kill; a configured uid (say 65534) may be shared.
-    kill_uid = uid if drop and config.uid is None else None
+    # Every process of a fresh uid is ours to kill, and its files ours to delete; a configured
+    # uid (say 65534) may be shared with others.
+    own_uid = uid if drop and config.uid is None else None
+    net_ok, net_why = network_isolation() if config.block_network and is_root else (False, "")
+    if not config.block_network:
+        network = "network not blocked (block_network=False)"
+    elif net_ok:
+        network = "network blocked (a network namespace of its own, loopback down)"
+    else:
+        network = "network not blocked: " + (net_why or "the grader is not root")
     token = secrets.token_hex(16)
     base = _sandbox_base() if drop else tempfile.gettempdir()
     root = Path(tempfile.mkdtemp(prefix="cmpc-grade-", dir=base))
@@ -336,35 +393,47 @@ def run_in_sandbox(submission: str | os.PathLike, job: dict, config: SandboxConf
         work, home = root / "work", root / "home"
         work.mkdir(mode=0o700)
         home.mkdir(mode=0o700)
-        name = _safe_name(os.fspath(submission))
-        shutil.copyfile(submission, work / name)
+        name = _safe_name(submission.name)
+        _write_private(work / name, submission.data)
         if drop:
             for p in (work, home, work / name):
-                os.chown(p, uid, uid)
+                os.chown(p, uid, uid, follow_symlinks=False)
         full_job = dict(job, token=token, submission=name, site_dirs=list(dirs),
                         limits=dict(config.limits(), processes=config.processes if drop else 0))
         r_chan, w_chan = os.pipe()
-        kwargs = {"user": uid, "group": uid, "extra_groups": []} if drop else {}
+        harness = [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)]
+        if is_root and (drop or net_ok):
+            # The launcher drops to the sandbox user itself, after unshare (which needs root).
+            command, kwargs = launcher_command(sys.executable, uid if drop else None, net_ok, harness), {}
+            if drop:
+                kwargs = {"extra_groups": []}
+        else:
+            command = harness
+            kwargs = {"user": uid, "group": uid, "extra_groups": []} if drop else {}
         try:
             proc = subprocess.Popen(
-                [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=work,
+                command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=work,
                 env=_minimal_env(home), pass_fds=(w_chan,), start_new_session=True, close_fds=True, **kwargs)
         except BaseException:
             os.close(r_chan)
             raise
         finally:
             os.close(w_chan)
-        run = _pump(proc, r_chan, json.dumps(full_job).encode("utf-8"), token, config, start, kill_uid)
+        run = _pump(proc, r_chan, json.dumps(full_job).encode("utf-8"), token, config, start, own_uid)
         who = (f"as the unprivileged user {uid}" if drop else
                "as the grader's own user" + ("" if is_root else " (the grader is not root)"))
-        run.isolation = (f"separate process {who}; limits: {config.timeout:g} s wall time, {config.memory_mb} MiB "
-                         "address space" + "".join(f"; {n}" for n in notes))
+        run.network = network
+        run.isolation = (f"separate process {who}; {network}; limits: {config.timeout:g} s wall time, "
+                         f"{config.memory_mb} MiB address space" + "".join(f"; {n}" for n in notes))
         return run
     finally:
         if proc is not None:
-            _kill_all(proc, kill_uid)
+            _kill_all(proc, own_uid)
         _remove(root)
+        if own_uid is not None and config.scrub:
+            report = scrub_uid(own_uid)
+            run.scrubbed = report.removed[:50]
+            run.scrub_errors = report.errors[:20]
 
 
 def _kill_all(proc: subprocess.Popen, uid: int | None) -> None:

@@ -19,7 +19,8 @@ grading interface, shared by the grader and the student-side
 ``PUBLIC_CHECKS``
     The public :class:`~contractive_mpc.grader.checks.Check` objects.
 
-Nothing here knows a hidden seed or a hidden check.
+Nothing here knows a hidden seed, a hidden check or a solution: those are in the answer key
+(:mod:`contractive_mpc.grader.key`), which is not part of the package.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-#: The exercises, in the order of the course.
-NAMES = ("pendulum_jacobians", "warm_start_cost", "contractive_constraint", "algorithm2_loop", "tube_worst_case")
+from ._course import NAMES
+
+__all__ = ["NAMES", "load"]
 
 
 def load(name: str) -> ModuleType:

@@ -1,11 +1,18 @@
-"""Public instances and the reference answers on them (generated: do not edit).
+"""Public instances, the reference answers on them, and the points (generated: do not edit).
 
-Written by ``python -m contractive_mpc.grader build-homework`` from the reference solutions;
-``contractive_mpc.grader.public.check`` compares a student's answers with these. A test
-checks that this file equals a fresh build.
+Written by ``python -m contractive_mpc.grader build-homework`` from the reference solutions and
+the checks; ``contractive_mpc.grader.public.check`` compares a student's answers with these. A
+test checks that this file equals a fresh build.
 """
 
 # ruff: noqa: E501
+
+#: Points of each exercise: its public checks, its hidden checks, and the total.
+POINTS = {'pendulum_jacobians': {'public': 3.0, 'hidden': 7.0, 'total': 10.0},
+ 'warm_start_cost': {'public': 3.0, 'hidden': 7.0, 'total': 10.0},
+ 'contractive_constraint': {'public': 3.0, 'hidden': 7.0, 'total': 10.0},
+ 'algorithm2_loop': {'public': 3.0, 'hidden': 7.0, 'total': 10.0},
+ 'tube_worst_case': {'public': 3.0, 'hidden': 7.0, 'total': 10.0}}
 
 PUBLIC = {'algorithm2_loop': {'expected': {'p0': {'converged': {'ok': True,
                                                        'value': [False, False, False, True, False, True]}},

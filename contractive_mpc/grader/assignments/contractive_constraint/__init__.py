@@ -1,1 +1,0 @@
-"""Exercise package: ``source.py`` (with solutions) and ``hidden.py`` (hidden checks)."""
