@@ -808,7 +808,8 @@ def test_grade_all_on_a_dask_cluster(tmp_path):
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster:
         template = private_copy(HOMEWORK / "warm_start_cost.ipynb", tmp_path / "dave")
-        batch = grade_all(jobs=[Job("carol", str(sub), "warm_start_cost"), Job("dave", str(template), "warm_start_cost")],
+        jobs = [Job("carol", str(sub), "warm_start_cost"), Job("dave", str(template), "warm_start_cost")]
+        batch = grade_all(jobs=jobs,
                           out_dir=tmp_path / "grades", scheduler=cluster.scheduler_address, config=CONFIG)
     assert batch.results[("carol", "warm_start_cost")]["score"] == load_assignment("warm_start_cost").max_score
     assert batch.results[("dave", "warm_start_cost")]["score"] == 0.0

@@ -261,7 +261,10 @@ def grade_all(directory: str | os.PathLike | None = None, out_dir: str | os.Path
                 except SubmissionRefusedError as exc:
                     raise GraderUsageError(f"DIR: {exc}") from None
                 directory = _only_folder(Path(staging))
-                problems += [(name.split("/")[0], f"{name}: {why}") for name, why in refused]
+                top = "" if directory == Path(staging) else directory.name + "/"
+                for name, why in refused:  # named as the entries of the folder that is graded
+                    rel = name[len(top):] if top and name.startswith(top) else name
+                    problems.append((rel.split("/")[0], f"{rel}: {why}"))
             elif not directory.is_dir():
                 raise GraderUsageError(f"DIR: expected a folder or a .zip of submissions, got {directory}")
             found, more = discover(directory, assignment)
