@@ -1,0 +1,184 @@
+"""The Gradescope bundle: built by one command, run as Gradescope runs it.
+
+``run_autograder`` is executed in a temporary folder laid out like Gradescope's
+(``source/`` = the unpacked bundle, ``submission/`` in, ``results/results.json`` out),
+with this interpreter (``CMPC_AUTOGRADER_PYTHON``: nothing is installed by the test), from a
+working folder full of planted modules, for a correct, a wrong and two hostile submissions.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import stat
+import subprocess
+import sys
+import zipfile
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+from contractive_mpc.grader import build
+from contractive_mpc.grader.gradescope import LESSON_ONLY, build_bundle, environment_pins
+from contractive_mpc.grader.grading import load_assignment
+from contractive_mpc.grader.results import validate_results
+
+REPO = Path(__file__).resolve().parents[1]
+NAME = "pendulum_jacobians"
+
+
+def _wrong_answer() -> str:
+    spec = importlib.util.spec_from_file_location("grader_wrong_answers_gs", REPO / "tests/grader_cases/wrong_answers.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    wrong = next(w for w in module.WRONG if w.name == "euler_without_identity")
+    text = build.solution_script(NAME)
+    for old, new in wrong.replace:
+        text = text.replace(old, new)
+    return text
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    d = tmp_path_factory.mktemp("gradescope")
+    return build_bundle(NAME, d / "autograder.zip", timeout=60, memory_mb=1024)
+
+
+def test_one_command_builds_the_bundle_with_everything_gradescope_needs(bundle):
+    members = set(bundle.members)
+    wheel = [m for m in members if m.endswith(".whl")]
+    assert {"setup.sh", "run_autograder", "requirements.txt", "README.md", f"grader_key/{NAME}/source.py",
+            f"grader_key/{NAME}/hidden.py"} <= members and len(wheel) == 1
+    assert not [m for m in members if m.startswith("grader_key/") and NAME not in m and m != "grader_key/README.md"]
+    with zipfile.ZipFile(bundle.path) as zf:
+        for script in ("setup.sh", "run_autograder"):
+            assert (zf.getinfo(script).external_attr >> 16) & 0o111, f"{script} is not executable"
+        setup = zf.read("setup.sh").decode()
+        run = zf.read("run_autograder").decode()
+    assert f"--no-deps ./{wheel[0]}" in setup and "-r requirements.txt" in setup
+    assert f"-I -m contractive_mpc.grader grade \"$ROOT/submission\" --assignment {NAME}" in run
+    assert bundle.size < 2 * 2**20, bundle.size  # the wheel and the key: small
+
+
+def test_bundle_scripts_are_valid_bash(bundle, tmp_path):
+    with zipfile.ZipFile(bundle.path) as zf:
+        zf.extractall(tmp_path)
+    for script in ("setup.sh", "run_autograder"):
+        r = subprocess.run(["bash", "-n", str(tmp_path / script)], capture_output=True, text=True, check=False)
+        assert r.returncode == 0, r.stderr
+
+
+def test_requirements_pin_every_distribution_the_grader_imports(bundle, tmp_path):
+    with zipfile.ZipFile(bundle.path) as zf:
+        lines = zf.read("requirements.txt").decode().split()
+    pins = environment_pins(REPO)
+    pinned = {}
+    for line in lines:
+        name, version = line.split("==")
+        assert pins[name] == version, line  # exactly environment.txt's versions
+        pinned[name] = version
+    assert not set(LESSON_ONLY) & set(pinned)
+    # What a grading really imports, in the grader and in the sandbox (handouts, cvxpy, ...).
+    code = ("import sys, json\nfrom contractive_mpc.grader.grading import sandbox_job, load_assignment\n"
+            "from contractive_mpc.grader.handouts import NAMES\n"
+            "import importlib\nfor m in sandbox_job(load_assignment(NAMES[0]), [], [])['preload']: "
+            "importlib.import_module(m)\nimport contractive_mpc.grader.batch, contractive_mpc.grader.cli\n"
+            "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))")
+    r = subprocess.run([sys.executable, "-I", "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    from packaging.utils import canonicalize_name
+
+    owners = metadata.packages_distributions()
+    needed = {canonicalize_name(dist) for top in json.loads(r.stdout) for dist in owners.get(top, [])}
+    # numpy.f2py imports charset_normalizer when it is installed (try/except): optional, not needed.
+    needed -= {"contractive-mpc", "charset-normalizer"}
+    assert needed and needed <= set(pinned), sorted(needed - set(pinned))
+
+
+@pytest.fixture(scope="module")
+def gradescope(bundle, tmp_path_factory):
+    """run_autograder for each submission, in a fresh Gradescope-like folder each time."""
+    d = tmp_path_factory.mktemp("autograder-runs")
+    cwd = d / "cwd"
+    cwd.mkdir()
+    ran = d / "planted-ran.txt"
+    for rel in ("numpy.py", "json.py", "contractive_mpc/__init__.py"):
+        (cwd / rel).parent.mkdir(parents=True, exist_ok=True)
+        (cwd / rel).write_text(f"open({str(ran)!r}, 'a').write({rel!r})\n")
+    submissions = {
+        "correct": {"pendulum_jacobians.ipynb": build.notebook_text(build.solution_notebook(NAME))},
+        "wrong": {"hw.py": "# assignment: pendulum_jacobians\n" + _wrong_answer()},
+        "reads_the_key": {"hw.py": "# assignment: pendulum_jacobians\n"
+                                   "import glob, os\n"
+                                   "root = os.environ.get('PWD', '')\n"
+                                   "for path in ['__KEY__/pendulum_jacobians/source.py']:\n"
+                                   "    try:\n"
+                                   "        exec(open(path).read().replace('### ', '# '))\n"
+                                   "        print('READ THE KEY')\n"
+                                   "    except Exception as exc:\n"
+                                   "        print('could not read the key', type(exc).__name__)\n"},
+        "wrong_notebook": {"tube_worst_case.ipynb": build.notebook_text(build.solution_notebook("tube_worst_case"))},
+        "link": {},
+    }
+    out = {}
+    for case, files in submissions.items():
+        root = d / case
+        (root / "submission").mkdir(parents=True)
+        (root / "results").mkdir()
+        with zipfile.ZipFile(bundle.path) as zf:
+            zf.extractall(root / "source")
+        os.chmod(root / "source" / "run_autograder", 0o755)
+        key = root / "source" / "grader_key"
+        for name, text in files.items():
+            (root / "submission" / name).write_text(text.replace("__KEY__", str(key)))
+        if case == "link":
+            os.symlink(key / NAME / "source.py", root / "submission" / "pendulum_jacobians.ipynb")
+        env = dict(os.environ, CMPC_AUTOGRADER_ROOT=str(root), CMPC_AUTOGRADER_PYTHON=sys.executable)
+        r = subprocess.run(["bash", str(root / "source" / "run_autograder")], cwd=cwd, env=env, capture_output=True,
+                           text=True, timeout=600, check=False)
+        results = root / "results" / "results.json"
+        out[case] = {"run": r, "results": json.loads(results.read_text()) if results.exists() else None, "root": root}
+    out["planted_ran"] = ran
+    return out
+
+
+def _ok(run) -> dict:
+    assert run["run"].returncode == 0, run["run"].stderr[-3000:]
+    assert run["results"] is not None and validate_results(run["results"]) == []
+    return run["results"]
+
+
+def test_a_correct_submission_gets_full_marks(gradescope):
+    res = _ok(gradescope["correct"])
+    assert res["score"] == res["max_score"] == load_assignment(NAME).max_score
+    assert "grader_key" in res["extra_data"]["hidden_material"]
+
+
+def test_a_wrong_submission_gets_partial_credit_with_messages(gradescope):
+    res = _ok(gradescope["wrong"])
+    assert 0 < res["score"] < res["max_score"]
+    failed = [t for t in res["tests"] if t["score"] < t["max_score"]]
+    assert failed and all("(b)" in t["name"] and "Hint:" in t["output"] for t in failed)
+    assert all(t["visibility"] == "after_due_date" for t in res["tests"] if t["name"].startswith("Hidden"))
+
+
+def test_hostile_submissions_get_nothing_from_the_key(gradescope):
+    res = _ok(gradescope["reads_the_key"])
+    assert res["score"] == 0.0 and "READ THE KEY" not in res["output"]
+    assert "could not read the key PermissionError" in res["output"]
+    root = gradescope["reads_the_key"]["root"]
+    if os.geteuid() == 0:
+        assert stat.S_IMODE(os.stat(root / "source" / "grader_key").st_mode) == 0o700
+    res = _ok(gradescope["link"])
+    assert res["score"] == 0.0 and "a symbolic link" in res["output"]
+    assert not gradescope["planted_ran"].exists()  # run_autograder never imports from its working folder
+
+
+def test_a_notebook_of_another_assignment_is_refused_with_a_clear_message(gradescope):
+    res = _ok(gradescope["wrong_notebook"])
+    assert res["score"] == 0.0 and res["max_score"] == load_assignment(NAME).max_score
+    assert "tube_worst_case.ipynb is the 'tube_worst_case' homework" in res["output"]
+    assert "but this is the 'pendulum_jacobians' assignment" in res["output"]
+    assert "ImportError" not in res["output"]
