@@ -30,7 +30,8 @@ NAME = "pendulum_jacobians"
 
 
 def _wrong_answer() -> str:
-    spec = importlib.util.spec_from_file_location("grader_wrong_answers_gs", REPO / "tests/grader_cases/wrong_answers.py")
+    path = REPO / "tests" / "grader_cases" / "wrong_answers.py"
+    spec = importlib.util.spec_from_file_location("grader_wrong_answers_gs", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)

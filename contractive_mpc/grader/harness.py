@@ -402,6 +402,10 @@ def main():
         import types
 
         stage = "loading the package"
+        here = os.path.realpath(os.path.dirname(importlib.import_module("contractive_mpc").__file__))
+        if job.get("package_dir") and here != job["package_dir"]:
+            raise RuntimeError(f"the sandbox imported contractive_mpc from {here}, the grader uses "
+                               f"{job['package_dir']}: grading with another copy is refused")
         for name in job.get("preload", ()):
             importlib.import_module(name)
         handout = importlib.import_module(job["handout"])

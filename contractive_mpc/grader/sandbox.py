@@ -264,8 +264,16 @@ def _minimal_env(home: Path) -> dict[str, str]:
     return env
 
 
-_PROBE = ("import sys, site\nfor d in sys.argv[1:]: site.addsitedir(d)\nimport numpy\n"
-          "print('{}.{}'.format(*sys.version_info[:2]))")
+_PROBE = ("import os, sys, site\nfor d in sys.argv[1:]: site.addsitedir(d)\nimport numpy, contractive_mpc\n"
+          "print('{}.{}'.format(*sys.version_info[:2]))\n"
+          "print(os.path.realpath(os.path.dirname(contractive_mpc.__file__)))")
+
+
+def package_dir() -> str:
+    """The real folder of the grader's own ``contractive_mpc``: the sandbox must import this one."""
+    import contractive_mpc
+
+    return os.path.realpath(os.path.dirname(contractive_mpc.__file__))
 
 
 @lru_cache(maxsize=4)
@@ -282,7 +290,9 @@ def sandbox_python(drop: bool, dirs: tuple[str, ...]) -> str | None:
     Returns
     -------
     str or None
-        ``sys.executable`` when usable, else another interpreter of the same version.
+        ``sys.executable`` when usable, else another interpreter of the same version; usable
+        means that, run as a sandbox user with ``dirs``, it imports numpy and the grader's own
+        ``contractive_mpc`` (:func:`package_dir`).
     """
     if not drop:
         return sys.executable
@@ -298,7 +308,9 @@ def sandbox_python(drop: bool, dirs: tuple[str, ...]) -> str | None:
                                    user=uid, group=uid, extra_groups=[], capture_output=True, text=True, timeout=60)
             except (OSError, subprocess.SubprocessError):
                 continue
-            if r.returncode == 0 and r.stdout.strip() == version:
+            # The same Python and the grader's own package (an unreachable checkout would let the
+            # child import another copy, say the one of an editable install, and grade with it).
+            if r.returncode == 0 and r.stdout.split() == [version, package_dir()]:
                 return exe
     return None
 
@@ -370,7 +382,9 @@ def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | No
     python = config.python or sandbox_python(drop, dirs)
     notes = []
     if python is None:  # no interpreter the unprivileged user can run: keep the other protections
-        notes.append("no interpreter is usable by an unprivileged user, so it ran as the grader's user")
+        notes.append("no interpreter with the grader's packages is usable by an unprivileged user (are the "
+                     "folders of the interpreter, its site-packages and the package o+x?), so it ran as the "
+                     "grader's user")
         drop, python = False, sys.executable
     uid = (config.uid if config.uid is not None else _fresh_uid()) if drop else None
     # Every process of a fresh uid is ours to kill, and its files ours to delete; a configured
@@ -398,7 +412,7 @@ def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | No
         if drop:
             for p in (work, home, work / name):
                 os.chown(p, uid, uid, follow_symlinks=False)
-        full_job = dict(job, token=token, submission=name, site_dirs=list(dirs),
+        full_job = dict(job, token=token, submission=name, site_dirs=list(dirs), package_dir=package_dir(),
                         limits=dict(config.limits(), processes=config.processes if drop else 0))
         r_chan, w_chan = os.pipe()
         harness = [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)]
