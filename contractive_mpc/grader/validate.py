@@ -50,6 +50,9 @@ class ValidationReport:
 
 
 def _failed(res: dict) -> str:
+    trace = str(res.get("extra_data", {}).get("traceback", "")).strip().splitlines()
+    if trace:  # the grader failed: the reason is the last line of its traceback
+        return f"the grader failed: {trace[-1][:300]}"
     bad = [t for t in res["tests"] if t["score"] < t["max_score"]]
     return "; ".join(f"{t['name']}: {t['output'].splitlines()[0] if t['output'] else ''}"[:200] for t in bad[:3])
 
