@@ -1,15 +1,25 @@
-"""The autograder of the homework: build, sandbox, checks, Gradescope results.
+"""The autograder of the homework: build, sandbox, checks, Gradescope results, instructor tools.
 
 Usage
 -----
-::
+Always ``python -I`` (the working folder is then not on ``sys.path``)::
 
-    python -m contractive_mpc.grader grade hw.ipynb --assignment pendulum_jacobians --out results.json
-    python -m contractive_mpc.grader grade-all submissions/ --out grades/ [--workers 4 | --scheduler tcp://...:8786]
-    python -m contractive_mpc.grader build-homework [--check]
+    python -I -m contractive_mpc.grader grade hw.ipynb [--assignment NAME] --out results.json
+    python -I -m contractive_mpc.grader grade-all submissions/ --out grades/ [--workers 4 | --scheduler tcp://...:8786]
+    python -I -m contractive_mpc.grader validate | build-homework | points | new-exercise | release | gradescope
 
 (:func:`contractive_mpc.grader.cli.add_parsers` registers ``grade`` and ``grade-all`` on the
 package's main command line too.) From Python: :func:`grade_submission`, :func:`grade_all`.
+The instructor's steps, each a command that the tests run: ``docs/instructor.md``.
+
+Two audiences, two distributions
+--------------------------------
+The package (what students install: the wheel, the sdist) holds the handouts, the public
+checks and the grader. The **answer key** (reference solutions, hidden checks, hidden seeds)
+is ``grader_key/`` in the instructor's repository, outside the package, loaded by path
+(:mod:`~contractive_mpc.grader.key`); :mod:`~contractive_mpc.grader.release` builds the
+students' distributions and scans them for it, :mod:`~contractive_mpc.grader.gradescope`
+ships one exercise's key inside the Gradescope bundle.
 
 The exercises (``lessons/homework/<name>.ipynb``)
 -------------------------------------------------
@@ -24,90 +34,76 @@ The exercises (``lessons/homework/<name>.ipynb``)
 ``tube_worst_case``
     The outer tube from a given remainder bound (20), its worst-case trajectory, and J^Delta.
 
-Each has 10 points: 3 on public checks (visible; students run them with
-``check("name")`` in the notebook) and 7 on hidden checks (visibility ``after_due_date`` by
-default). Every part of an exercise has its own checks, which gives partial credit; every
-check has a message that names the failing instance, the expected and the received values,
-and a hint.
+The course's list is :data:`contractive_mpc.grader.handouts.NAMES`. Points have one source,
+the ``points`` of each check (public checks in the handout, hidden ones in the key; see
+:mod:`~contractive_mpc.grader.points`): an exercise's points are their sum, which the homework
+README's table (generated), the results and the tests read. Every part of an exercise has
+its own checks, which gives partial credit; every check has a message that names the
+failing instance, the expected and the received values, and a hint.
 
 One source per exercise
 -----------------------
-``grader/assignments/<name>/source.py`` holds the prompts, the code and the solutions
-between ``### BEGIN SOLUTION`` / ``### END SOLUTION`` markers (format in
-:mod:`~contractive_mpc.grader.build`). The build replaces every solution block by
-``raise NotImplementedError(...)`` to make the committed student notebook, and drops the
-markers to make the reference solution, which the grader executes in its own process. A
-test rebuilds the student notebooks and compares them with the committed ones, so the two
-copies cannot drift; CI also checks that every reference scores full marks, every student
-template scores zero, and every hidden check fails on at least one plausible wrong answer
-kept in ``tests/grader_cases``.
+``grader_key/<name>/source.py`` holds the prompts, the code and the solutions between
+solution markers (format in :mod:`~contractive_mpc.grader.build`). The build replaces every
+solution block by ``raise NotImplementedError(...)`` to make the committed student notebook,
+and drops the markers to make the reference solution, which the grader executes in its own
+process. ``validate`` (:mod:`~contractive_mpc.grader.validate`) checks that every reference
+scores full marks, every template zero, and nothing built is stale; a test checks that every
+hidden check fails on at least one plausible wrong answer kept in ``tests/grader_cases``.
 
 Where things live
 -----------------
 * ``grader/handouts/<name>.py`` (public): the helpers handed out (its ``__all__``), the
   instance generator, the driver ``run_call`` that calls a student's function and turns
   its return value into plain data, and the public checks. ``handouts/public_expected.py``
-  (generated) stores the public instances and the reference answers on them.
-* ``grader/assignments/<name>/`` (protected): ``source.py`` with the solutions, and
+  (generated) stores the public instances, the reference answers on them and the points.
+* ``grader_key/<name>/`` (instructor only): ``source.py`` with the solutions, and
   ``hidden.py`` with the grader-side seed, the hidden instance kinds and the hidden checks.
-  Nothing in ``lessons/`` contains a solution.
 
 How a submission is graded (:mod:`~contractive_mpc.grader.grading`)
 --------------------------------------------------------------------
-1. Instances: the public ones, and hidden ones drawn from the exercise's secret seed and
-   the SHA-256 of the submission file (the seeds students see are the public ones only;
-   changing the file changes the hidden instances, so answers cannot be tuned to them).
-2. Expected answers: the reference solution, through the same driver, in this process.
-3. The submission runs in a separate process (:mod:`~contractive_mpc.grader.sandbox`,
-   :mod:`~contractive_mpc.grader.harness`): ``python -I`` in a fresh temporary working
-   directory holding only a copy of the submission; wall-time, address-space, CPU, file
-   and process limits; output captured with a size cap; as a fresh unprivileged uid when
-   the grader is root. The harness executes the cells, calls the student's functions on
-   the instances (sent as JSON on stdin), part by part, and sends the answers back as
-   JSON lines tagged with a per-run random token over a dedicated pipe; an answer counts
-   only right after the harness announced that call. Printed text is never read as
-   results, and nothing is unpickled. Answers sent before a time-out or a crash keep
-   their points.
-4. The checks compare answers with the reference's in the grader's process, with the
+1. Reading (:mod:`~contractive_mpc.grader.intake`): a file, a folder holding one, or a
+   ``.zip``; symbolic links and anything that is not a regular file are refused (also inside
+   archives). The exercise comes from the notebook's metadata; a notebook of another
+   exercise scores 0 with a message. The code cells are parsed here (deep JSON is a clear
+   message, never a traceback).
+2. Instances: the public ones, and hidden ones drawn from the exercise's secret seed and
+   the SHA-256 of the submission (changing the file changes the hidden instances).
+3. Expected answers: the reference solution, through the same driver, in this process.
+4. The submission runs in a separate process (:mod:`~contractive_mpc.grader.sandbox`,
+   :mod:`~contractive_mpc.grader.launcher`, :mod:`~contractive_mpc.grader.harness`):
+   ``python -I`` in a fresh folder holding only a private copy of the submission; wall-time,
+   address-space, CPU, file and process limits; output captured with a size cap; as root, a
+   fresh unprivileged uid in a network namespace of its own. Inside, the import guard, the
+   guard's views in ``sys.modules`` and an audit hook keep the package's solving modules,
+   its files and the key closed, and no program can be started. The answers come back as
+   JSON lines tagged with a per-run token over a dedicated pipe; printed text is never read
+   as results, nothing is unpickled, and answers sent before a time-out or a crash keep
+   their points. Afterwards every process and every file of that uid in the world-writable
+   folders is removed (:mod:`~contractive_mpc.grader.scrub`).
+5. The checks compare answers with the reference's in the grader's process, with the
    tolerances stated in each handout (numbers element-wise ``atol + rtol |expected|``).
-   A cvxpy answer is graded by what it computes: the driver solves the student's problem
-   for several ``J0``, minimizes random linear functions over its feasible set and tests
-   probe points for feasibility; the reference does the same.
-5. ``results.json`` follows Gradescope's format (``score``, ``max_score``, ``tests`` with
-   ``name``, ``score``, ``max_score``, ``status``, ``output``, ``visibility``; top-level
-   ``output``, ``execution_time``, ``extra_data``). It is always written, atomically, by the
-   grader after the sandbox is gone: also when the submission crashes, times out, exits
-   early or prints megabytes (every text field is truncated).
+6. ``results.json`` follows Gradescope's format. It is always written, by the grader, after
+   the sandbox is gone, through :mod:`~contractive_mpc.grader.safe_io` (no symbolic link is
+   followed, folders the grader made ``0700``, files ``0600``, atomic rename). Anything that
+   goes wrong with one submission gives it 0 with a message, and a batch goes on.
+   ``extra_data["review"]`` flags, for the instructor, code that reaches past the guard
+   (:mod:`~contractive_mpc.grader.review`).
 
 Why a submission cannot raise its own score
 -------------------------------------------
-The score is computed in the grader's process from data alone. Writing a ``results.json``
-(in its directory or elsewhere), printing fake results, exiting early (``sys.exit`` is
-caught per cell and per call; ``os._exit`` just ends the process, and what was not
-answered scores zero), monkeypatching numpy or cvxpy, or patching the checker, all happen
-inside the child and at most change the answers it sends, which are then compared with
-reference answers on instances it could not know in advance. Deleting files in its
-working directory deletes its own copy. An infinite loop or a memory bomb hits the limits
-and fails the calls that had not answered; answers sent before that keep their points.
+The score is computed in the grader's process from data alone. Writing a ``results.json``,
+printing fake results, exiting early, monkeypatching numpy or cvxpy, or patching the
+checker, all happen inside the child and at most change the answers it sends, which are
+then compared with reference answers on instances it could not know in advance. An infinite
+loop or a memory bomb hits the limits and fails the calls that had not answered.
 
-Import hook (docs/design.md)
------------------------
-The package implements every answer, so inside the sandbox a submission may not import
-the package module that solves its exercise (``handouts/<name>.py``: ``EXERCISE.forbidden``):
-an import hook refuses it with a message, and package modules reach the submission as
-filtered views. The helpers the exercise hands out stay importable, even when they are
-defined in a forbidden module (``PendulumParameters``). The hook is a guard rail, not a
-security boundary (``sys.modules`` gets past it).
-
-What protects the reference solutions and hidden checks
--------------------------------------------------------
-*As root* (CI and the dev machines here, Gradescope's containers): the grader makes
-``grader/assignments`` mode ``0700`` and the child runs as an unprivileged uid, so opening
-or importing those files fails (tested). *Not as root*: only the separate process and the
-import hook protect them; a submission that reads and executes ``assignments/*/source.py``
-can compute the reference answers. Either way, in a development checkout the rest of the
-repository is world-readable (``.git`` and ``tests/grader_cases`` included): grade real
-submissions with the package installed from a wheel, not from a clone.
+What the import guard cannot stop
+---------------------------------
+Code that walks every object of the process (``object.__subclasses__``, ``gc``, a function's
+``__globals__``) or uses ``ctypes`` reaches the package's own implementation, which computes
+some answers. It is flagged for review, and the instructor guide says what to do (hidden
+checks on properties the package's functions do not give).
 
 Validating the checks
 ---------------------
@@ -118,13 +114,12 @@ that both give the same scores). Never use it for student work.
 
 Limitations
 -----------
-POSIX only (``resource``, process groups, uids). The sandbox is a process with limits and
-(as root) another uid, not a container: it can still use the network and read
-world-readable files. The memory limit is on address space, of which numpy, cvxpy and
-casadi take about 0.5 GiB at import; the default is 2 GiB. A grading costs about 2 s, most
-of it the child's imports (3-4 s for the cvxpy exercise, which solves about 15 small
-problems per instance on both sides). Without root a submission can also kill the grader
-or leave a detached process behind, so results are only guaranteed as root.
+POSIX only (``resource``, process groups, uids), Linux for the network namespace and the
+``/proc`` checks. Without root there is no other uid: the key is protected by the audit hook
+only, a submission can kill the grader or leave a process behind, and the network is open;
+grade students' work as root or in a container. The memory limit is on address space, of
+which numpy, cvxpy and casadi take about 0.5 GiB at import; the default is 2 GiB. A grading
+costs about 2 s, most of it the child's imports (3-4 s for the cvxpy exercise).
 """
 
 from __future__ import annotations

@@ -6,9 +6,10 @@ What the sandbox is
   ``PYTHON*`` variables, no user site, the working directory not on ``sys.path``), started
   in its own session so that the whole process group can be killed, with a minimal
   environment (no variable of the grader's is passed on, except the two OpenBLAS settings
-  this machine needs).
-* **A fresh working directory** in a new temporary folder, holding only a copy of the
-  submission; ``HOME`` and ``TMPDIR`` point to a sibling folder. Both are deleted afterwards.
+  this machine needs; no path of another submission).
+* **A private copy**: a fresh working directory in a new temporary folder holds only the
+  submission's bytes as the grader read them (never the grader's path to the original);
+  ``HOME`` and ``TMPDIR`` point to a sibling folder. Both are deleted afterwards.
 * **Limits** set by the harness before any submission code runs (soft = hard, so they
   cannot be raised again): wall time (the grader kills the process group, and every
   process of the sandbox user, when it is exceeded), address space (``RLIMIT_AS``), CPU
@@ -20,33 +21,37 @@ What the sandbox is
   per-run token. Printed text is never parsed as results. The channel carries plain JSON
   data (no pickles), capped at ``answer_bytes``.
 
-Privileges and limits are set without ``preexec_fn``: the user, group and supplementary
-groups by ``Popen(user=, group=, extra_groups=[])`` (done in C between fork and exec, safe
-in a threaded process such as a Dask worker), the resource limits by the harness itself as
-soon as it has read the job, before it reads the submission.
+Privileges are dropped without ``preexec_fn`` (unsafe in a threaded process such as a Dask
+worker): as root by the launcher (:mod:`~contractive_mpc.grader.launcher`), a separate tiny
+program that unshares the network namespace and then sets the groups, gid and uid before it
+executes the harness; otherwise by ``Popen(user=, group=, extra_groups=[])``. The resource
+limits are set by the harness itself as soon as it has read the job.
 
 When the grader runs as root
 ----------------------------
 The child runs as a fresh unprivileged user and group (a uid from :data:`UID_RANGE` that no
 running process uses, no supplementary groups), so it cannot read files that are not
-readable by "others": the grader makes ``contractive_mpc/grader/assignments`` (reference
+readable by "others": the grader makes the answer key (``grader_key/``: reference
 solutions, hidden checks, grader-side seeds) mode ``0700`` before each run, cannot write the
 results file or the grader's folders, and cannot see another submission's working
-directory in ``grade-all`` (each run has its own uid). After the run every process of that
-uid is killed, so nothing the submission forked survives to write later. If the grader's
-interpreter is not reachable by an unprivileged user (e.g. a pyenv build under ``/root``),
-an interpreter of the same ``major.minor`` that is (e.g. ``/usr/bin/python3.11``) is used
-with the grader's site-packages; it is found by a probe run as the sandbox user.
+directory in ``grade-all`` (each run has its own uid). It has a network namespace of its
+own when ``unshare`` is permitted. After the run every process of that uid is killed, so
+nothing the submission forked survives to write later, and every file it left in the
+world-writable folders is deleted (:mod:`~contractive_mpc.grader.scrub`). If the grader's
+interpreter is not reachable by an unprivileged user (e.g. a pyenv build under ``/root``), an
+interpreter of the same ``major.minor`` that is (e.g. ``/usr/bin/python3.11``) is used with
+the grader's site-packages; it is found by a probe run as the sandbox user, which must
+import the grader's own ``contractive_mpc`` (not another copy).
 
 When the grader does not run as root
 ------------------------------------
 The child runs as the grader's own user. Still in force: the separate process, the limits,
-the fresh directory, the token channel, the import hook, and the fact that scores are
-computed in the grader's process. Not in force: the reference solutions and hidden checks
-are readable (a submission that reads and executes them can compute the reference
-answers), the submission can write wherever the grader's user can, and a process it
-detaches with ``setsid`` escapes the process-group kill. Grade untrusted work as root, or
-in a container that gives the same separation.
+the private copy, the token channel, the import hook, the audit hook (which refuses to open
+the key), and the fact that scores are computed in the grader's process. Not in force: file
+permissions (``ctypes`` can read the key past the audit hook), the network namespace, the
+cleanup of leftovers; the submission can write wherever the grader's user can, and a
+process it detaches with ``setsid`` escapes the process-group kill. Grade untrusted work as
+root, or in a container that gives the same separation.
 """
 
 from __future__ import annotations
