@@ -774,7 +774,7 @@ def test_grade_command_on_a_missing_file_exits_non_zero_and_still_writes_results
     out = tmp_path / "results.json"
     r = _grader("grade", str(tmp_path / "nothing.ipynb"), "--assignment", "algorithm2_loop", "--out", str(out))
     assert r.returncode == 1, r.stderr
-    assert "not graded: Not graded: nothing.ipynb: no such file" in r.stderr
+    assert "Not graded: nothing.ipynb: no such file." in r.stderr and "not graded (score 0)" in r.stdout
     data = json.loads(out.read_text())
     assert data["score"] == 0.0 and data["max_score"] == load_assignment("algorithm2_loop").max_score
     assert "nothing.ipynb: no such file" in data["output"] and data["extra_data"]["graded"] is False

@@ -214,10 +214,12 @@ def cmd_grade(args) -> int:
     results = grade_to_file(args.submission, args.assignment, args.out, key=args.key, config=_config(args),
                             hidden_visibility=args.hidden_visibility)
     extra = results.get("extra_data", {})
-    name = extra.get("assignment") or args.assignment or "?"
-    print(f"{name}: {results['score']:g} / {results['max_score']:g} -> {args.out}")
-    if extra.get("refused"):
-        print(f"not graded: {extra['refused']}", file=sys.stderr)
+    name = extra.get("assignment") or args.assignment or "submission"
+    if extra.get("graded", True) and not extra.get("grader_error"):
+        print(f"{name}: {results['score']:g} / {results['max_score']:g} -> {args.out}")
+    else:
+        print(f"{name}: not graded (score 0) -> {args.out}")
+        print(extra.get("refused") or results.get("output", "")[:2000], file=sys.stderr)
     for flag in extra.get("review", []):
         print(f"review: {flag}", file=sys.stderr)
     return 1 if extra.get("grader_error") or not extra.get("graded", True) else 0
