@@ -269,9 +269,10 @@ def _minimal_env(home: Path) -> dict[str, str]:
     return env
 
 
-_PROBE = ("import os, sys, site\nfor d in sys.argv[1:]: site.addsitedir(d)\nimport numpy, contractive_mpc\n"
+# find_spec locates the package without running it (its import takes seconds: cvxpy).
+_PROBE = ("import os, sys, site, importlib.util\nfor d in sys.argv[1:]: site.addsitedir(d)\nimport numpy\n"
           "print('{}.{}'.format(*sys.version_info[:2]))\n"
-          "print(os.path.realpath(os.path.dirname(contractive_mpc.__file__)))")
+          "print(os.path.realpath(os.path.dirname(importlib.util.find_spec('contractive_mpc').origin)))")
 
 
 def package_dir() -> str:
@@ -380,7 +381,6 @@ def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | No
     SandboxRun
     """
     config = SandboxConfig() if config is None else config
-    start = time.monotonic()
     is_root = hasattr(os, "geteuid") and os.geteuid() == 0
     drop = is_root if config.drop_privileges is None else bool(config.drop_privileges and is_root)
     dirs = tuple(site_dirs())
@@ -429,6 +429,8 @@ def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | No
         else:
             command = harness
             kwargs = {"user": uid, "group": uid, "extra_groups": []} if drop else {}
+        # The time limit counts from here: probing interpreters and preparing the folder are the grader's.
+        start = time.monotonic()
         try:
             proc = subprocess.Popen(
                 command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=work,
