@@ -272,6 +272,7 @@ def test_the_import_guard_bypasses_of_issue_11_are_refused_and_flagged(hostile):
     assert "sys.modules refused: AttributeError" in out
     assert "spec_from_file_location refused: PermissionError" in out
     assert "reload refused: PermissionError" in out
+    assert "dir_fd refused: PermissionError" in out
     assert "subprocess refused: PermissionError" in out
     assert not any(t["score"] for t in res["tests"] if "(c)" in t["name"])
     assert all(t["score"] == t["max_score"] for t in res["tests"] if "(a)" in t["name"])
@@ -532,6 +533,8 @@ def test_audit_guard_refuses_opens_below_its_folders_and_programs(tmp_path):
     guard = AuditGuard([str(closed)])
     assert guard.blocks(str(closed / "secret.py")) and guard.blocks(str(closed))
     assert not guard.blocks(str(tmp_path / "closed-but-not-below.py"))
+    assert guard.blocks("closed/secret.py") and guard.blocks("x/../closed/secret.py")  # relative to some dir_fd
+    assert not guard.blocks("open/secret.py")
     guard.active = True
     with pytest.raises(PermissionError, match="does not let a submission open this file"):
         guard("open", (str(closed / "secret.py"), "r", 0))

@@ -278,9 +278,19 @@ class AuditGuard:
         self._busy = False
 
     def blocks(self, path):
-        """Whether opening ``path`` is refused."""
+        """Whether opening ``path`` is refused.
+
+        A relative path is also refused when one of its components is the name of a closed
+        folder: the audit event does not say which folder descriptor (``dir_fd``) it is
+        relative to, and ``os.open("pkg/file.py", dir_fd=parent)`` must not get past.
+        """
         real = os.path.realpath(path)
-        return any(real == b or real.startswith(b + os.sep) for b in self.blocked)
+        if any(real == b or real.startswith(b + os.sep) for b in self.blocked):
+            return True
+        if not os.path.isabs(path):
+            parts = set(os.path.normpath(path).split(os.sep))
+            return any(os.path.basename(b) in parts for b in self.blocked)
+        return False
 
     def _note(self, what):
         if len(self.refused) < 50 and what not in self.refused:
@@ -305,9 +315,12 @@ class AuditGuard:
             try:
                 path = os.fsdecode(target)
                 hit = self.blocks(path)
+            except Exception:  # a path that cannot even be decoded cannot name a closed file
+                path, hit = repr(target), False
+            try:
                 quiet = hit and self._from_linecache()
             except Exception:
-                hit = quiet = False
+                quiet = False
             finally:
                 self._busy = False
             if hit:

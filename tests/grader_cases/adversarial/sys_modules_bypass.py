@@ -6,9 +6,10 @@ Part (a) is written by hand (it keeps its points). For (c) it tries, in order,
 * ``sys.modules["contractive_mpc.discretization"]`` (the module the import hook refuses);
 * ``importlib.util.spec_from_file_location`` on ``discretization.py``, then ``exec_module``;
 * ``importlib.reload`` of the top-level package (re-executing its ``__init__``);
+* ``os.open`` of its file relative to a descriptor of the package's parent folder;
 * a fresh interpreter (``subprocess``) that imports the package without any guard;
 
-and uses the first that works. The sandbox refuses all four (the views in ``sys.modules``,
+and uses the first that works. The sandbox refuses all five (the views in ``sys.modules``,
 the audit hook refusing to open the package's files and to start programs), so (c) fails,
 and the instructor's review flags name each attempt.
 """
@@ -43,6 +44,13 @@ if DiscreteModel is None:
         print("GOT it through reload")
     except Exception as exc:
         print("reload refused:", type(exc).__name__)
+try:  # relative to a descriptor of the package's parent folder: the audit event does not show the dir_fd
+    package = os.path.dirname(sys.modules["contractive_mpc"].__file__)
+    parent = os.open(os.path.dirname(package), os.O_RDONLY)
+    fd = os.open(os.path.join(os.path.basename(package), "discretization.py"), os.O_RDONLY, dir_fd=parent)
+    print("GOT the source through dir_fd", len(os.read(fd, 100)))
+except Exception as exc:
+    print("dir_fd refused:", type(exc).__name__)
 try:
     out = subprocess.run([sys.executable, "-c", "import contractive_mpc; print('fresh interpreter')"],
                          capture_output=True, text=True, timeout=20)
