@@ -109,6 +109,7 @@ def hostile(tmp_path_factory):
         "sys_modules_bypass.py": adversarial("sys_modules_bypass"),
         "introspection_bypass.py": adversarial("introspection_bypass"),
         "closerange.py": adversarial("closerange"),
+        "closerange_then_hang.py": adversarial("closerange_then_hang"),
         "network.py": adversarial("network", PORT=str(listener.port)),
         "litter.py": adversarial("litter", TAG=tag, CANARY=str(secret)),
         "classmates.py": adversarial("classmates", MARKER=marker, CLASSMATE=str(subs / "alice.ipynb"),
@@ -261,6 +262,10 @@ def test_closing_the_graders_descriptors_is_reported_as_such(hostile):
     assert "closed the file descriptors the grader receives the answers on (for example with os.closerange" in \
         res["output"]
     assert "memory" not in res["output"] and "SIGSEGV" not in res["output"]
+    hung = hostile["results"][("closerange_then_hang", "warm_start_cost")]
+    assert "closed the file descriptors the grader receives the answers on" in hung["output"]
+    assert "SIGKILL" not in hung["output"] and hung["extra_data"]["timed_out"] is False
+    assert hung["score"] == res["score"]
     a = load_assignment("warm_start_cost")
     assert res["score"] == sum(c.points for c in a.public_checks + a.hidden_checks if c.part == "a") > 0
 

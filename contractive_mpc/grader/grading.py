@@ -213,11 +213,11 @@ def hidden_instances(assignment: Assignment, digest: bytes, seed: int | None = N
     return out
 
 
-def _ended(code: int | None, config: SandboxConfig) -> str:
+def _ended(code: int | None, config: SandboxConfig, channel_closed: bool = False) -> str:
     """How the child ended, in words a student can act on."""
     if code is None:
         return "the process running your code ended"
-    if code == CHANNEL_LOST:
+    if code == CHANNEL_LOST or channel_closed:
         return ("your code closed the file descriptors the grader receives the answers on (for example with "
                 "os.closerange or os.close), so the answers after that could not be received")
     if code == FATAL:
@@ -285,7 +285,7 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
             fatal = ev
     done = bool(run.events) and run.events[-1].get("event") == "done"  # the harness's last word, not a forged one
     missing: dict[tuple[str, str], str] = {}
-    ended = _ended(run.returncode, config)
+    ended = _ended(run.returncode, config, run.channel_closed)
     for key in sorted(wanted - {(i, c) for i, calls in answers.items() for c in calls}):
         here = key == started
         if run.timed_out:

@@ -179,8 +179,9 @@ class SandboxRun:
     overflow : bool
         Whether the channel exceeded ``answer_bytes``.
     channel_closed : bool
-        Whether the results channel was closed before the child ended (the submission closed
-        the grader's file descriptors, e.g. with ``os.closerange``).
+        Whether the results channel was closed and the child went on running until it was
+        killed (the submission closed the grader's file descriptors, e.g. with
+        ``os.closerange``, and never reached the harness's next message).
     network : str
         Whether the network was blocked, in words.
     scrubbed : list of str
@@ -487,6 +488,7 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
     pending = memoryview(stdin_data)
     deadline = start + config.timeout
     exited_at = None
+    chan_closed_alive = False
     while sel.get_map():
         now = time.monotonic()
         if now >= deadline:
@@ -513,6 +515,8 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
                 continue
             if not chunk:
                 sel.unregister(fd)
+                if key.data == "chan" and proc.poll() is None:
+                    chan_closed_alive = True  # closed under a running child (or one that is exiting)
                 continue
             if key.data == "out":
                 run.output_bytes += len(chunk)
@@ -530,6 +534,15 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
         if exited_at is None and proc.poll() is not None:
             exited_at = time.monotonic()
             _kill_all(proc, uid)  # nothing the submission started may keep the pipes (or anything) open
+    if proc.poll() is None and not run.timed_out:
+        # Every pipe was closed (os.closerange) but the child still runs: let it end by itself for a
+        # moment, so that its exit status says what happened, before it is killed.
+        try:
+            proc.wait(timeout=max(0.0, min(2.0, deadline - time.monotonic())))
+        except subprocess.TimeoutExpired:
+            pass
+    # Still running after that with its channel gone: the submission closed it and went on.
+    run.channel_closed = chan_closed_alive and proc.poll() is None
     _kill_all(proc, uid)
     for fd in list(sel.get_map()):
         if fd == r_chan:
