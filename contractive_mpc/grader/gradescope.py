@@ -30,6 +30,7 @@ the container lacks ``CAP_SYS_ADMIN`` (the results' ``extra_data["network"]`` sa
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import stat
@@ -47,6 +48,7 @@ from .errors import GraderUsageError
 from .grading import check_name, load_assignment
 from .key import AnswerKey
 from .release import build_wheel, clean_copy, repo_root
+from .safe_io import write_atomic
 
 #: Declared dependencies the grader never imports (notebook front ends): left out of the bundle.
 LESSON_ONLY = ("jupyter", "ipywidgets", "jupytext")
@@ -222,8 +224,8 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         if not wheel.is_file() or wheel.suffix != ".whl":
             raise GraderUsageError(f"--wheel: expected a .whl file of the package, got {wheel}")
         folder = key.folder(name)
-        part = out.with_name(f".{out.name}.part")
-        with zipfile.ZipFile(part, "w") as zf:
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as zf:
             _add(zf, "setup.sh", SETUP_SH.format(python=python, wheel=wheel.name, name=name), 0o755)
             _add(zf, "run_autograder", RUN_AUTOGRADER.format(name=name, timeout=timeout, memory_mb=memory_mb,
                                                              visibility=hidden_visibility), 0o755)
@@ -234,7 +236,8 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
                 _add(zf, f"grader_key/{name}/{file}", (folder / file).read_bytes(), 0o600)
             if (key.root / "README.md").is_file():
                 _add(zf, "grader_key/README.md", (key.root / "README.md").read_bytes())
-        os.replace(part, out)
+    # It holds the key: written like every output of the grader (no link followed, 0600, atomic).
+    write_atomic(out, buf.getvalue(), 0o600)
     with zipfile.ZipFile(out) as zf:
         members = tuple(zf.namelist())
     return Bundle(out, out.stat().st_size, members)

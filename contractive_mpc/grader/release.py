@@ -38,6 +38,7 @@ from pathlib import Path
 
 from .errors import GraderUsageError
 from .key import BEGIN, END, AnswerKey
+from .safe_io import open_output_dir
 
 _IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache",
                                  ".ruff_cache", ".ipynb_checkpoints", "*.pyc")
@@ -253,14 +254,13 @@ def release(out: str | os.PathLike, *, key: str | os.PathLike | AnswerKey | None
     """
     key = AnswerKey.locate(key)
     repo = repo_root() if repo is None else Path(repo)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     report = ReleaseReport()
-    with tempfile.TemporaryDirectory(prefix="cmpc-release-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="cmpc-release-") as tmp, open_output_dir(out) as folder:
         src = clean_copy(repo, Path(tmp) / "src")
-        report.files.append(_move(build_wheel(src, Path(tmp) / "wheel"), out))
-        report.files.append(_move(build_sdist(src, Path(tmp) / "sdist"), out))
-    report.files.append(homework_zip(repo / "lessons" / "homework", out))
+        built = [build_wheel(src, Path(tmp) / "wheel"), build_sdist(src, Path(tmp) / "sdist"),
+                 homework_zip(repo / "lessons" / "homework", Path(tmp) / "homework")]
+        # Public files (0644), written like every output of the grader: no link followed, atomic.
+        report.files += [folder.write(path.name, path.read_bytes(), 0o644) for path in built]
     public = public_text(repo)
     for path in report.files:
         report.leaks += scan_archive(path, key, public)
