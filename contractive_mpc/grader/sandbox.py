@@ -6,9 +6,10 @@ What the sandbox is
   ``PYTHON*`` variables, no user site, the working directory not on ``sys.path``), started
   in its own session so that the whole process group can be killed, with a minimal
   environment (no variable of the grader's is passed on, except the two OpenBLAS settings
-  this machine needs).
-* **A fresh working directory** in a new temporary folder, holding only a copy of the
-  submission; ``HOME`` and ``TMPDIR`` point to a sibling folder. Both are deleted afterwards.
+  this machine needs; no path of another submission).
+* **A private copy**: a fresh working directory in a new temporary folder holds only the
+  submission's bytes as the grader read them (never the grader's path to the original);
+  ``HOME`` and ``TMPDIR`` point to a sibling folder. Both are deleted afterwards.
 * **Limits** set by the harness before any submission code runs (soft = hard, so they
   cannot be raised again): wall time (the grader kills the process group, and every
   process of the sandbox user, when it is exceeded), address space (``RLIMIT_AS``), CPU
@@ -20,33 +21,37 @@ What the sandbox is
   per-run token. Printed text is never parsed as results. The channel carries plain JSON
   data (no pickles), capped at ``answer_bytes``.
 
-Privileges and limits are set without ``preexec_fn``: the user, group and supplementary
-groups by ``Popen(user=, group=, extra_groups=[])`` (done in C between fork and exec, safe
-in a threaded process such as a Dask worker), the resource limits by the harness itself as
-soon as it has read the job, before it reads the submission.
+Privileges are dropped without ``preexec_fn`` (unsafe in a threaded process such as a Dask
+worker): as root by the launcher (:mod:`~contractive_mpc.grader.launcher`), a separate tiny
+program that unshares the network namespace and then sets the groups, gid and uid before it
+executes the harness; otherwise by ``Popen(user=, group=, extra_groups=[])``. The resource
+limits are set by the harness itself as soon as it has read the job.
 
 When the grader runs as root
 ----------------------------
 The child runs as a fresh unprivileged user and group (a uid from :data:`UID_RANGE` that no
 running process uses, no supplementary groups), so it cannot read files that are not
-readable by "others": the grader makes ``contractive_mpc/grader/assignments`` (reference
+readable by "others": the grader makes the answer key (``grader_key/``: reference
 solutions, hidden checks, grader-side seeds) mode ``0700`` before each run, cannot write the
 results file or the grader's folders, and cannot see another submission's working
-directory in ``grade-all`` (each run has its own uid). After the run every process of that
-uid is killed, so nothing the submission forked survives to write later. If the grader's
-interpreter is not reachable by an unprivileged user (e.g. a pyenv build under ``/root``),
-an interpreter of the same ``major.minor`` that is (e.g. ``/usr/bin/python3.11``) is used
-with the grader's site-packages; it is found by a probe run as the sandbox user.
+directory in ``grade-all`` (each run has its own uid). It has a network namespace of its
+own when ``unshare`` is permitted. After the run every process of that uid is killed, so
+nothing the submission forked survives to write later, and every file it left in the
+world-writable folders is deleted (:mod:`~contractive_mpc.grader.scrub`). If the grader's
+interpreter is not reachable by an unprivileged user (e.g. a pyenv build under ``/root``), an
+interpreter of the same ``major.minor`` that is (e.g. ``/usr/bin/python3.11``) is used with
+the grader's site-packages; it is found by a probe run as the sandbox user, which must
+import the grader's own ``contractive_mpc`` (not another copy).
 
 When the grader does not run as root
 ------------------------------------
 The child runs as the grader's own user. Still in force: the separate process, the limits,
-the fresh directory, the token channel, the import hook, and the fact that scores are
-computed in the grader's process. Not in force: the reference solutions and hidden checks
-are readable (a submission that reads and executes them can compute the reference
-answers), the submission can write wherever the grader's user can, and a process it
-detaches with ``setsid`` escapes the process-group kill. Grade untrusted work as root, or
-in a container that gives the same separation.
+the private copy, the token channel, the import hook, the audit hook (which refuses to open
+the key), and the fact that scores are computed in the grader's process. Not in force: file
+permissions (``ctypes`` can read the key past the audit hook), the network namespace, the
+cleanup of leftovers; the submission can write wherever the grader's user can, and a
+process it detaches with ``setsid`` escapes the process-group kill. Grade untrusted work as
+root, or in a container that gives the same separation.
 """
 
 from __future__ import annotations
@@ -65,7 +70,11 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
+from .errors import GraderUsageError
+from .intake import Submission
+from .launcher import launcher_command, network_isolation
 from .public import SANDBOX_ENV
+from .scrub import scrub_uid
 
 #: Range of the per-run user and group ids used when the grader runs as root.
 UID_RANGE = (610_000, 630_000)
@@ -101,6 +110,12 @@ class SandboxConfig:
         with a given uid only the process group is.
     python : str or None
         Interpreter of the child; found automatically when None.
+    block_network : bool
+        Give the child a network namespace of its own when the machine allows it (root, and
+        ``unshare`` permitted); the results say whether it did.
+    scrub : bool
+        After the run, delete what a fresh sandbox uid left in the world-writable folders
+        (:mod:`contractive_mpc.grader.scrub`).
     """
 
     timeout: float = 60.0
@@ -113,6 +128,24 @@ class SandboxConfig:
     drop_privileges: bool | None = None
     uid: int | None = None
     python: str | None = None
+    block_network: bool = True
+    scrub: bool = True
+
+    def __post_init__(self):
+        def positive(name, value, kind=(int, float)):
+            if isinstance(value, bool) or not isinstance(value, kind) or not value > 0:
+                raise GraderUsageError(f"SandboxConfig.{name}: expected a positive number, got {value!r}")
+
+        positive("timeout", self.timeout)
+        for name in ("memory_mb", "file_mb", "processes", "output_bytes", "answer_bytes"):
+            positive(name, getattr(self, name), int)
+        if self.memory_mb < 256:
+            raise GraderUsageError(f"SandboxConfig.memory_mb: expected at least 256 MiB (numpy alone needs about "
+                                   f"100), got {self.memory_mb}")
+        if self.cpu_seconds is not None:
+            positive("cpu_seconds", self.cpu_seconds, int)
+        if self.uid is not None and (not isinstance(self.uid, int) or self.uid <= 0):
+            raise GraderUsageError(f"SandboxConfig.uid: expected a positive uid (not root), got {self.uid!r}")
 
     def limits(self) -> dict:
         """The limits as the harness reads them."""
@@ -145,6 +178,16 @@ class SandboxRun:
         Channel lines without the token (or not JSON).
     overflow : bool
         Whether the channel exceeded ``answer_bytes``.
+    channel_closed : bool
+        Whether the results channel was closed and the child went on running until it was
+        killed (the submission closed the grader's file descriptors, e.g. with
+        ``os.closerange``, and never reached the harness's next message).
+    network : str
+        Whether the network was blocked, in words.
+    scrubbed : list of str
+        What the sandbox user left in world-writable folders and was deleted afterwards.
+    scrub_errors : list of str
+        What could not be deleted.
     """
 
     events: list[dict] = field(default_factory=list)
@@ -156,6 +199,10 @@ class SandboxRun:
     isolation: str = ""
     ignored_lines: int = 0
     overflow: bool = False
+    channel_closed: bool = False
+    network: str = ""
+    scrubbed: list[str] = field(default_factory=list)
+    scrub_errors: list[str] = field(default_factory=list)
 
 
 def site_dirs() -> list[str]:
@@ -223,8 +270,17 @@ def _minimal_env(home: Path) -> dict[str, str]:
     return env
 
 
-_PROBE = ("import sys, site\nfor d in sys.argv[1:]: site.addsitedir(d)\nimport numpy\n"
-          "print('{}.{}'.format(*sys.version_info[:2]))")
+# find_spec locates the package without running it (its import takes seconds: cvxpy).
+_PROBE = ("import os, sys, site, importlib.util\nfor d in sys.argv[1:]: site.addsitedir(d)\nimport numpy\n"
+          "print('{}.{}'.format(*sys.version_info[:2]))\n"
+          "print(os.path.realpath(os.path.dirname(importlib.util.find_spec('contractive_mpc').origin)))")
+
+
+def package_dir() -> str:
+    """The real folder of the grader's own ``contractive_mpc``: the sandbox must import this one."""
+    import contractive_mpc
+
+    return os.path.realpath(os.path.dirname(contractive_mpc.__file__))
 
 
 @lru_cache(maxsize=4)
@@ -241,7 +297,9 @@ def sandbox_python(drop: bool, dirs: tuple[str, ...]) -> str | None:
     Returns
     -------
     str or None
-        ``sys.executable`` when usable, else another interpreter of the same version.
+        ``sys.executable`` when usable, else another interpreter of the same version; usable
+        means that, run as a sandbox user with ``dirs``, it imports numpy and the grader's own
+        ``contractive_mpc`` (:func:`package_dir`).
     """
     if not drop:
         return sys.executable
@@ -257,7 +315,9 @@ def sandbox_python(drop: bool, dirs: tuple[str, ...]) -> str | None:
                                    user=uid, group=uid, extra_groups=[], capture_output=True, text=True, timeout=60)
             except (OSError, subprocess.SubprocessError):
                 continue
-            if r.returncode == 0 and r.stdout.strip() == version:
+            # The same Python and the grader's own package (an unreachable checkout would let the
+            # child import another copy, say the one of an editable install, and grade with it).
+            if r.returncode == 0 and r.stdout.split() == [version, package_dir()]:
                 return exe
     return None
 
@@ -297,15 +357,23 @@ def _safe_name(name: str) -> str:
     return stem or "submission.py"
 
 
-def run_in_sandbox(submission: str | os.PathLike, job: dict, config: SandboxConfig | None = None) -> SandboxRun:
+def _write_private(path: Path, data: bytes) -> None:
+    """The submission's private copy: a new file (``O_EXCL | O_NOFOLLOW``) in the run's own folder."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+
+
+def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | None = None) -> SandboxRun:
     """Run the harness on a submission and collect the channel messages and the output.
 
     Parameters
     ----------
-    submission : path-like
-        A ``.ipynb`` or ``.py`` file; only a copy of it reaches the child.
+    submission : Submission
+        The file's name and bytes (:func:`contractive_mpc.grader.intake.read_file`); the child
+        gets a private copy in a folder of its own, never the grader's path to it.
     job : dict
-        Exercise, handout, forbidden and allowed modules, instances (plain data).
+        Exercise, handout, forbidden and allowed modules, code cells, instances (plain data).
     config : SandboxConfig, optional
         Limits and isolation.
 
@@ -314,18 +382,27 @@ def run_in_sandbox(submission: str | os.PathLike, job: dict, config: SandboxConf
     SandboxRun
     """
     config = SandboxConfig() if config is None else config
-    start = time.monotonic()
     is_root = hasattr(os, "geteuid") and os.geteuid() == 0
     drop = is_root if config.drop_privileges is None else bool(config.drop_privileges and is_root)
     dirs = tuple(site_dirs())
     python = config.python or sandbox_python(drop, dirs)
     notes = []
     if python is None:  # no interpreter the unprivileged user can run: keep the other protections
-        notes.append("no interpreter is usable by an unprivileged user, so it ran as the grader's user")
+        notes.append("no interpreter with the grader's packages is usable by an unprivileged user (are the "
+                     "folders of the interpreter, its site-packages and the package o+x?), so it ran as the "
+                     "grader's user")
         drop, python = False, sys.executable
     uid = (config.uid if config.uid is not None else _fresh_uid()) if drop else None
-    # Every process of a fresh uid is ours to kill; a configured uid (say 65534) may be shared.
-    kill_uid = uid if drop and config.uid is None else None
+    # Every process of a fresh uid is ours to kill, and its files ours to delete; a configured
+    # uid (say 65534) may be shared with others.
+    own_uid = uid if drop and config.uid is None else None
+    net_ok, net_why = network_isolation() if config.block_network and is_root else (False, "")
+    if not config.block_network:
+        network = "network not blocked (block_network=False)"
+    elif net_ok:
+        network = "network blocked (a network namespace of its own, loopback down)"
+    else:
+        network = "network not blocked: " + (net_why or "the grader is not root")
     token = secrets.token_hex(16)
     base = _sandbox_base() if drop else tempfile.gettempdir()
     root = Path(tempfile.mkdtemp(prefix="cmpc-grade-", dir=base))
@@ -336,35 +413,49 @@ def run_in_sandbox(submission: str | os.PathLike, job: dict, config: SandboxConf
         work, home = root / "work", root / "home"
         work.mkdir(mode=0o700)
         home.mkdir(mode=0o700)
-        name = _safe_name(os.fspath(submission))
-        shutil.copyfile(submission, work / name)
+        name = _safe_name(submission.name)
+        _write_private(work / name, submission.data)
         if drop:
             for p in (work, home, work / name):
-                os.chown(p, uid, uid)
-        full_job = dict(job, token=token, submission=name, site_dirs=list(dirs),
+                os.chown(p, uid, uid, follow_symlinks=False)
+        full_job = dict(job, token=token, submission=name, site_dirs=list(dirs), package_dir=package_dir(),
                         limits=dict(config.limits(), processes=config.processes if drop else 0))
         r_chan, w_chan = os.pipe()
-        kwargs = {"user": uid, "group": uid, "extra_groups": []} if drop else {}
+        harness = [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)]
+        if is_root and (drop or net_ok):
+            # The launcher drops to the sandbox user itself, after unshare (which needs root).
+            command, kwargs = launcher_command(sys.executable, uid if drop else None, net_ok, harness), {}
+            if drop:
+                kwargs = {"extra_groups": []}
+        else:
+            command = harness
+            kwargs = {"user": uid, "group": uid, "extra_groups": []} if drop else {}
+        # The time limit counts from here: probing interpreters and preparing the folder are the grader's.
+        start = time.monotonic()
         try:
             proc = subprocess.Popen(
-                [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=work,
+                command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=work,
                 env=_minimal_env(home), pass_fds=(w_chan,), start_new_session=True, close_fds=True, **kwargs)
         except BaseException:
             os.close(r_chan)
             raise
         finally:
             os.close(w_chan)
-        run = _pump(proc, r_chan, json.dumps(full_job).encode("utf-8"), token, config, start, kill_uid)
+        run = _pump(proc, r_chan, json.dumps(full_job).encode("utf-8"), token, config, start, own_uid)
         who = (f"as the unprivileged user {uid}" if drop else
                "as the grader's own user" + ("" if is_root else " (the grader is not root)"))
-        run.isolation = (f"separate process {who}; limits: {config.timeout:g} s wall time, {config.memory_mb} MiB "
-                         "address space" + "".join(f"; {n}" for n in notes))
+        run.network = network
+        run.isolation = (f"separate process {who}; {network}; limits: {config.timeout:g} s wall time, "
+                         f"{config.memory_mb} MiB address space" + "".join(f"; {n}" for n in notes))
         return run
     finally:
         if proc is not None:
-            _kill_all(proc, kill_uid)
+            _kill_all(proc, own_uid)
         _remove(root)
+        if own_uid is not None and config.scrub:
+            report = scrub_uid(own_uid)
+            run.scrubbed = report.removed[:50]
+            run.scrub_errors = report.errors[:20]
 
 
 def _kill_all(proc: subprocess.Popen, uid: int | None) -> None:
@@ -397,6 +488,7 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
     pending = memoryview(stdin_data)
     deadline = start + config.timeout
     exited_at = None
+    chan_closed_alive = False
     while sel.get_map():
         now = time.monotonic()
         if now >= deadline:
@@ -423,6 +515,8 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
                 continue
             if not chunk:
                 sel.unregister(fd)
+                if key.data == "chan" and proc.poll() is None:
+                    chan_closed_alive = True  # closed under a running child (or one that is exiting)
                 continue
             if key.data == "out":
                 run.output_bytes += len(chunk)
@@ -440,6 +534,15 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
         if exited_at is None and proc.poll() is not None:
             exited_at = time.monotonic()
             _kill_all(proc, uid)  # nothing the submission started may keep the pipes (or anything) open
+    if proc.poll() is None and not run.timed_out:
+        # Every pipe was closed (os.closerange) but the child still runs: let it end by itself for a
+        # moment, so that its exit status says what happened, before it is killed.
+        try:
+            proc.wait(timeout=max(0.0, min(2.0, deadline - time.monotonic())))
+        except subprocess.TimeoutExpired:
+            pass
+    # Still running after that with its channel gone: the submission closed it and went on.
+    run.channel_closed = chan_closed_alive and proc.poll() is None
     _kill_all(proc, uid)
     for fd in list(sel.get_map()):
         if fd == r_chan:
