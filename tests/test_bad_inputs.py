@@ -55,8 +55,6 @@ from contractive_mpc.models import Pendulum, PendulumParameters
 from contractive_mpc.scenarios import climb_forward_land, colored_wind, spiral_descent
 from contractive_mpc.simulation import SimulationResult, simulate
 
-GRADER = pytest.mark.xfail(strict=True, reason="fix in grader/ (another engineer)")
-
 NAN, INF = float("nan"), float("inf")
 
 
@@ -544,9 +542,8 @@ COMMAND_LINES = [
     (["nope"], "invalid choice"),
     (["grade"], "required"),
     (["grade", "{file}", "--assignment", "nope", "--out", "r.json"], "--assignment"),
-    (["grade-all", "{file}/missing", "--out", "graded"], "not a folder"),
-    pytest.param(["grade", "{file}", "--assignment", "pendulum_jacobians", "--out", "{file}/r.json"], "--out",
-                 marks=GRADER, id="grade --out under a file"),
+    (["grade-all", "{file}/missing", "--out", "graded"], "DIR: expected a folder or a .zip"),
+    (["grade", "{file}", "--assignment", "pendulum_jacobians", "--out", "{file}/r.json"], "--out"),
 ]
 
 

@@ -36,7 +36,7 @@ from pathlib import Path
 from types import ModuleType
 
 from .checks import VISIBILITIES, Check
-from .errors import GraderUsageError, SubmissionRefusedError
+from .errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
 from .harness import CHANNEL_LOST, FATAL
 from .intake import (
     MAX_SUBMISSION_BYTES,
@@ -505,7 +505,9 @@ def sandbox_job(a: Assignment, cells: list, instances: list[dict]) -> dict:
         "allowed": [a.handout.__name__, "contractive_mpc.grader.public"],
         # Everything the handed-out helpers may import is loaded before the submission runs,
         # so that the package's files can be closed to it (the audit hook refuses to open them).
-        "preload": ["contractive_mpc", "contractive_mpc.grader.public", "contractive_mpc.grader.checks", *handouts],
+        # contractive_mpc.codegen is imported lazily by discretization (its first rollout): before the hook.
+        "preload": ["contractive_mpc", "contractive_mpc.codegen", "contractive_mpc.grader.public",
+                    "contractive_mpc.grader.checks", *handouts],
         "blocked": [str(Path(contractive_mpc.__file__).resolve().parent), str(a.key.root.resolve())],
         "cells": [list(c) for c in cells], "instances": instances,
     }
@@ -589,7 +591,11 @@ def grade_to_file(submission: str | os.PathLike, assignment: str | None, out: st
         If ``out``'s folder is not safe to write into.
     """
     out = Path(out)
-    with open_output_dir(out.parent) as folder:
+    try:
+        folder_context = open_output_dir(out.parent)
+    except UnsafePathError as exc:  # name the option the instructor gave
+        raise UnsafePathError(f"--out: {exc}") from exc
+    with folder_context as folder:
         results = grade_submission(submission, assignment, **kwargs)
         write_results(results, out.name, folder=folder)
     return results
