@@ -50,6 +50,7 @@ Fast mode (``fast=True``, or :func:`contractive_mpc.settings.fast_mode`) cuts ev
 from __future__ import annotations
 
 import copy
+import inspect
 import os
 import warnings
 from collections.abc import Callable, Iterable
@@ -59,16 +60,18 @@ import numpy as np
 from matplotlib.ticker import MultipleLocator
 
 from . import plotting
-from .algorithms import ALGORITHMS
+from .algorithms import ALGORITHMS, IteratedRobustNMPC, PlainNMPC
+from .compare import EQUAL_ACCURACY_TOLERANCE
 from .discretization import DiscreteModel
 from .models import Quadcopter
-from .scenarios import climb_forward_land, spiral_descent
+from .scenarios import climb_forward_land, spiral_descent, spiral_descent_gusts
 from .settings import fast_mode
 from .simulation import SimulationResult, simulate
 
 __all__ = [
     "FAST_STEPS", "FIG2_HORIZONS", "FIG2_HORIZONS_FAST", "FIG5_PLAIN_HORIZONS", "FIGURES", "FIGURE_DATA",
-    "FIGURE_RUNS", "HORIZON", "PAPER_FIGURE", "SEED", "clear_cache", "closed_loop", "fig1_wind", "fig1_wind_data",
+    "FIGURE_RUNS", "HORIZON", "PAPER_FIGURE", "SEED", "applied_sequences", "clear_cache", "closed_loop",
+    "fig1_wind", "fig1_wind_data",
     "fig2_climb", "fig2_climb_data", "fig3_spiral", "fig3_spiral_data", "fig4_spiral", "fig4_spiral_data",
     "fig5_comparison", "fig5_comparison_data", "fig_data", "heading_error", "precompute", "register",
 ]
@@ -206,6 +209,10 @@ HORIZON = 3
 ALGORITHM = "iterated"
 #: The convex solver of every run (the package default).
 SOLVER = "CLARABEL"
+#: The reading of the last move of the warm start (16) and the bounds of Algorithm 2's later passes
+#: the figures fly: the controllers' defaults (docs/design.md, decisions 7 and 10).
+WARM_START = inspect.signature(PlainNMPC).parameters["warm_start"].default
+BOUNDS = inspect.signature(IteratedRobustNMPC).parameters["bounds"].default
 #: Steps of every closed-loop run in fast mode: 6 s of flight at Ts = 0.1 s.
 FAST_STEPS = 60
 #: Horizons of Fig. 2(d), all with the iterated robust NMPC on the same wind.
@@ -222,12 +229,14 @@ HEADING_TRANSIENT = 2.0
 #: Processes :func:`precompute` may use; None: one per core (never more than runs).
 N_JOBS: int | None = None
 
-_SCENARIOS = {"climb_forward_land": climb_forward_land, "spiral_descent": spiral_descent}
+_SCENARIOS = {"climb_forward_land": climb_forward_land, "spiral_descent": spiral_descent,
+              "spiral_descent_gusts": spiral_descent_gusts}
 _ROBUST = ("tube", "iterated")
 _RUNS: dict[tuple, SimulationResult] = {}
+_PLANS: dict[tuple, np.ndarray] = {}
 _SCENARIO_CACHE: dict[tuple[str, int], object] = {}
 
-RunKey = tuple  # (scenario name, algorithm, horizon, seed, n_steps)
+RunKey = tuple  # (scenario name, algorithm, horizon, seed, n_steps, options: sorted (name, value) pairs)
 
 
 def _fast(fast: bool | None) -> bool:
@@ -242,22 +251,45 @@ def _scenario(name: str, seed: int):
     return _SCENARIO_CACHE[key]
 
 
-def _run_key(scenario: str, algorithm: str, horizon: int, seed: int, fast: bool) -> RunKey:
+def _run_key(scenario: str, algorithm: str, horizon: int, seed: int, fast: bool, **options) -> RunKey:
     if scenario not in _SCENARIOS:
         raise KeyError(f"unknown scenario {scenario!r}; known: {', '.join(_SCENARIOS)}")
     if algorithm not in ALGORITHMS:
         raise KeyError(f"unknown algorithm {algorithm!r}; known: {', '.join(ALGORITHMS)}")
     n = _scenario(scenario, seed).n_steps
-    return (scenario, algorithm, int(horizon), int(seed), min(FAST_STEPS, n) if fast else n)
+    return (scenario, algorithm, int(horizon), int(seed), min(FAST_STEPS, n) if fast else n,
+            tuple(sorted(options.items())))
 
 
-def _simulate_key(key: RunKey) -> SimulationResult:
-    """Run one closed loop (module level, so joblib workers can call it)."""
-    scenario_name, algorithm, horizon, seed, n_steps = key
+class _PlanRecorder:
+    """A controller for ``simulate`` that keeps the whole applied sequence ``u*_k`` of every step.
+
+    The log of ``simulate`` keeps the first move only; the Monte Carlo of the outer tube
+    (``tests/test_tube_containment.py``) needs the sequence the reported tube was computed for.
+    """
+
+    def __init__(self, controller):
+        self.controller = controller
+        self.model, self.horizon, self.name = controller.model, controller.horizon, controller.name
+        self.plans: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        self.plans = []
+        self.controller.reset()
+
+    def solve(self, x, x_ref, u_ref, d):
+        res = self.controller.solve(x, x_ref, u_ref, d)
+        self.plans.append(np.array(res.u))
+        return res
+
+
+def _simulate_key(key: RunKey) -> tuple[SimulationResult, np.ndarray]:
+    """Run one closed loop (module level, so joblib workers can call it); the log and the sequences u*."""
+    scenario_name, algorithm, horizon, seed, n_steps, options = key
     scenario = _scenario(scenario_name, seed)
     extra = {"wind_bound": scenario.wind_bound} if algorithm in _ROBUST else {}
-    controller = ALGORITHMS[algorithm](DiscreteModel(Quadcopter()), scenario.Q, scenario.R, horizon=horizon,
-                                       solver=SOLVER, **extra)
+    controller = _PlanRecorder(ALGORITHMS[algorithm](DiscreteModel(Quadcopter()), scenario.Q, scenario.R,
+                                                     horizon=horizon, solver=SOLVER, **extra, **dict(options)))
     with warnings.catch_warnings():
         # cvxpy warns at every "optimal_inaccurate" solve; the log keeps every status anyway.
         warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
@@ -265,12 +297,12 @@ def _simulate_key(key: RunKey) -> SimulationResult:
         result = simulate(controller, scenario, n_steps=n_steps)
     if not result.completed:
         raise RuntimeError(f"closed loop {algorithm}, N = {horizon} on {scenario_name} stopped early: {result.error}")
-    return result
+    return result, np.array(controller.plans)
 
 
 def _cost(key: RunKey) -> float:
     """Rough relative run time, to start the longest runs first."""
-    _, algorithm, horizon, _, n_steps = key
+    _, algorithm, horizon, _, n_steps, _ = key
     return n_steps * (horizon + 4) * (3.0 if algorithm == "iterated" else 1.0)
 
 
@@ -291,24 +323,26 @@ def _run_all(keys: Iterable[RunKey], n_jobs: int | None = None) -> int:
             results = Parallel(n_jobs=n_jobs)(delayed(_simulate_key)(k) for k in todo)
     if results is None:
         results = [_simulate_key(k) for k in todo]
-    _RUNS.update(zip(todo, results, strict=True))
+    for key, (result, plans) in zip(todo, results, strict=True):
+        _RUNS[key], _PLANS[key] = result, plans
     return len(todo)
 
 
 def _cached(key: RunKey) -> SimulationResult:
     if key not in _RUNS:
-        _RUNS[key] = _simulate_key(key)
+        _run_all([key], n_jobs=1)
     return _RUNS[key]
 
 
 def closed_loop(scenario: str, algorithm: str = ALGORITHM, horizon: int = HORIZON, *, seed: int = SEED,
-                fast: bool | None = None) -> SimulationResult:
+                fast: bool | None = None, **options) -> SimulationResult:
     """One closed-loop run of the figures, from the in-process cache (run on first use).
 
     Parameters
     ----------
-    scenario : {"climb_forward_land", "spiral_descent"}
-        The maneuver of Sec. 5.1 or 5.2 (:mod:`contractive_mpc.scenarios`).
+    scenario : {"climb_forward_land", "spiral_descent", "spiral_descent_gusts"}
+        The maneuver of Sec. 5.1 or 5.2, or the spiral in the gusts of Sec. 5.1
+        (:mod:`contractive_mpc.scenarios`).
     algorithm : str, optional
         A key of :data:`contractive_mpc.ALGORITHMS`; the paper's ``"iterated"`` by default.
         The robust ones get the scenario's ``wind_bound``.
@@ -319,6 +353,10 @@ def closed_loop(scenario: str, algorithm: str = ALGORITHM, horizon: int = HORIZO
     fast : bool, optional
         :data:`FAST_STEPS` steps instead of the whole maneuver; default
         :func:`contractive_mpc.settings.fast_mode`.
+    **options
+        Keyword arguments of the controller class beyond the defaults of the figures, e.g.
+        ``warm_start="hover"`` or ``bounds="instant"`` (docs/design.md, decisions 7 and 10);
+        each combination is its own cached run.
 
     Returns
     -------
@@ -330,7 +368,24 @@ def closed_loop(scenario: str, algorithm: str = ALGORITHM, horizon: int = HORIZO
     RuntimeError
         When the run stops early (the message gives the failing step).
     """
-    return copy.deepcopy(_cached(_run_key(scenario, algorithm, horizon, seed, _fast(fast))))
+    return copy.deepcopy(_cached(_run_key(scenario, algorithm, horizon, seed, _fast(fast), **options)))
+
+
+def applied_sequences(scenario: str, algorithm: str = ALGORITHM, horizon: int = HORIZON, *, seed: int = SEED,
+                      fast: bool | None = None, **options) -> np.ndarray:
+    """The whole input sequence ``u*_k`` each step of :func:`closed_loop` chose (its log keeps ``u*_{k|k}``).
+
+    The parameters are those of :func:`closed_loop`, and the run is the same cached one.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, N, nu)
+        Row ``k`` is the sequence the controller returned at step ``k``; with a tube
+        algorithm the log's ``tube_lower[k]``, ``tube_upper[k]`` are the outer tube (20) under it.
+    """
+    key = _run_key(scenario, algorithm, horizon, seed, _fast(fast), **options)
+    _cached(key)
+    return _PLANS[key].copy()
 
 
 def precompute(names: Iterable[str] | None = None, *, seed: int = SEED, fast: bool | None = None,
@@ -363,6 +418,7 @@ def precompute(names: Iterable[str] | None = None, *, seed: int = SEED, fast: bo
 def clear_cache() -> None:
     """Forget every cached closed-loop run (the next data call simulates afresh)."""
     _RUNS.clear()
+    _PLANS.clear()
 
 
 def heading_error(position, psi, centre) -> np.ndarray:
@@ -402,6 +458,8 @@ def _common(result: SimulationResult, scenario, fast: bool) -> dict[str, np.ndar
         "solver": np.array(SOLVER),
         "wind_estimate": np.array(result.wind_estimate),
         "touchdown_time": np.array(scenario.values["touchdown_time"][0]),
+        "warm_start": np.array(WARM_START),
+        "bounds": np.array(BOUNDS),
     }
 
 
@@ -423,7 +481,7 @@ def _input_set() -> str:
 
 def _setting(data) -> str:
     return (f"iterated robust NMPC, N = {int(data['horizon'])}, Ts = {float(data['Ts']):g} s, "
-            f"seed {int(data['seed'])}")
+            f"seed {int(data['seed'])}, warm start '{data['warm_start']}'")
 
 
 def _fast_note(data) -> str:
@@ -564,10 +622,11 @@ def fig2_climb(out_dir: Path, fast: bool = False) -> list[Path]:
         paths.append(plotting.save_figure(fig, out_dir / "fig2b_rotor_speeds.png"))
 
         # (c) J and its bound J0
-        ratio = np.median(data["J"] / data["J0"])
+        ratio = float(np.median(data["J0"] / data["J"]))
         paths.append(_cost_figure(
             data, r"Fig. 2(c): $\mathcal{J}(k)$ with its bound $\mathcal{J}_0(k)$, N = 3",
-            f"{setting}. J <= J0 at every step (lower panel <= 1); median J / J0 = {ratio:.2f}.{note}",
+            f"{setting}. J <= J0 at every step (lower panel <= 1); median J0 / J = {ratio:.0f}: the warm start "
+            f"(16) ends in rotor speeds 0, so J0 is a relaxed bound far above J, as in the paper.{note}",
             out_dir / "fig2c_costs.png"))
 
         # (d) position errors for several horizons
@@ -598,10 +657,13 @@ def _cost_figure(data, title: str, caption: str, path: Path) -> Path:
     ax.set_ylim(lo, hi * 6.0)  # a decade of headroom for the legend
     ax.legend(loc="upper center", ncols=2, frameon=False, fontsize=10)
     _mark_touchdown(ax, t_td, t_end, where="bottom")
-    ax_r.plot(t, data["J"] / data["J0"], **plotting.algorithm_style("iterated", linewidth=1.2, label=None))
+    ratio = data["J"] / data["J0"]
+    ax_r.plot(t, ratio, **plotting.algorithm_style("iterated", linewidth=1.2, label=None))
     ax_r.axhline(1.0, color="0.2", linestyle=(0, (4, 2)), linewidth=1.2)
-    ax_r.set_ylim(0.0, 1.1)
-    ax_r.set_yticks([0.0, 0.5, 1.0])
+    # Log axis: under the paper's warm start (16) J / J0 is about 1e-3 (docs/design.md, decision 7),
+    # under the hover reading about 0.9; both must be readable against the line J / J0 = 1 of (15).
+    ax_r.set_yscale("log")
+    ax_r.set_ylim(min(float(np.min(ratio)), 0.5) / 3.0, 3.0)
     ax_r.set_ylabel(r"$\mathcal{J} / \mathcal{J}_0$")
     ax_r.set_xlabel(plotting.TIME_LABEL)
     _mark_touchdown(ax_r, t_td, t_end, label=False)
@@ -647,6 +709,30 @@ def _spiral_heading(result: SimulationResult, scenario) -> dict[str, np.ndarray]
         "heading_window": np.array([start, stop]),
         "heading_error_max_deg": stats[0],
         "heading_error_rms_deg": stats[1],
+    }
+
+
+def _spiral_constancy(result: SimulationResult, scenario) -> dict[str, np.ndarray]:
+    """What Sec. 5.2 says of Fig. 4: inputs and cost constant while spiralling, J -> 0 on the ground.
+
+    The spiral window leaves :data:`HEADING_TRANSIENT` out at both ends: the turn of the yaw
+    reference at the start, and at the end the stop of the descent, which the N = 3 horizon sees
+    0.3 s ahead and whose transient the controller then flies.
+    """
+    t = result.t
+    start = scenario.values["spiral_start_time"][0] + HEADING_TRANSIENT
+    touchdown = scenario.values["touchdown_time"][0]
+    stop = touchdown - HEADING_TRANSIENT
+    spiral = (t >= start - 1e-9) & (t <= stop + 1e-9)
+    after = t >= touchdown - 1e-9
+    nan4 = np.full(result.u.shape[1], np.nan)
+    return {
+        "spiral_window": np.array([start, stop]),
+        "rotor_std_spiral": np.std(result.u[spiral], axis=0) if spiral.any() else nan4,
+        "rotor_range_spiral": np.ptp(result.u[spiral], axis=0) if spiral.any() else nan4,
+        "J_percentiles_spiral": np.percentile(result.J[spiral], [5, 50, 95]) if spiral.any() else np.full(3, np.nan),
+        "J_median_after_touchdown": np.array(np.median(result.J[after]) if after.any() else np.nan),
+        "J_last": np.array(result.J[-1]),
     }
 
 
@@ -732,6 +818,7 @@ def fig4_spiral_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np
         "iterations": np.array(result.iterations),
         "fallback_count": np.array(result.fallback_count),
         **_spiral_heading(result, scenario),
+        **_spiral_constancy(result, scenario),
         "horizon": np.array(HORIZON),
         "algorithm": np.array(ALGORITHM),
         **_common(result, scenario, fast),
@@ -818,15 +905,18 @@ def fig4_spiral(out_dir: Path, fast: bool = False) -> list[Path]:
         ax.legend(loc="upper right", ncols=5, frameon=False, fontsize=10)
         _headroom(ax, 0.22)
         ax.set_title("Fig. 4(a): rotor speeds, spiral descent (Sec. 5.2)")
-        plotting.add_caption(fig, f"{setting}; the same run as Fig. 3.{note}")
+        lo, hi = (float(v) for v in data["spiral_window"])
+        steady = (f" From t = {lo:g} s to {hi:g} s (spiralling) each rotor speed has a standard deviation of at most "
+                  f"{np.max(data['rotor_std_spiral']):.3f} rad/s: constant, as in the paper (no wind, Sec. 5.2)."
+                  if np.all(np.isfinite(data["rotor_std_spiral"])) else "")
+        plotting.add_caption(fig, f"{setting}; the same run as Fig. 3.{steady}{note}")
         paths.append(plotting.save_figure(fig, out_dir / "fig4a_rotor_speeds.png"))
 
-        after = t >= t_td - 1e-9
-        spiral = (t >= float(data["heading_window"][0]) - 1e-9) & ~after
         settle = ""
-        if after.any() and spiral.any():
-            settle = (f" Median J after touchdown {np.median(data['J'][after]):.0f}, during the spiral "
-                      f"{np.median(data['J'][spiral]):.0f}: the gusts go on and the model has no ground contact.")
+        p5, p50, p95 = (float(v) for v in data["J_percentiles_spiral"])
+        if t_td <= t_end and np.isfinite(p50):
+            settle = (f" Spiralling, J stays between {p5:.3f} and {p95:.3f} (5th-95th percentile); after touchdown it "
+                      f"falls to {float(data['J_last']):.1e} (median {float(data['J_median_after_touchdown']):.1e}).")
         paths.append(_cost_figure(
             data, r"Fig. 4(b): $\mathcal{J}(k)$ with its bound $\mathcal{J}_0(k)$, N = 3",
             f"{setting}. J <= J0 at every step.{settle}{note}", out_dir / "fig4b_costs.png"))
@@ -851,8 +941,9 @@ def fig5_comparison_data(seed: int = SEED, fast: bool | None = None) -> dict[str
     Runs Sec. 5.1 (``climb_forward_land(seed)``, one wind realisation) with the iterated robust
     NMPC at N = 3 and with plain NMPC (14) (no contractive constraints, one linearization per
     step) at N = 3 and at every N of :data:`FIG5_PLAIN_HORIZONS`. The matching horizon is the
-    smallest of those whose RMS position error is at most the iterated N = 3 one; when none
-    is, the one with the smallest RMS error (``matched`` is then False).
+    smallest of those whose RMS position error is at most the iterated N = 3 one times
+    ``1 + compare.EQUAL_ACCURACY_TOLERANCE`` (2 %: the rule of ``compare.equal_accuracy_ratio``);
+    when none is, the one with the smallest RMS error (``matched`` is then False).
 
     Parameters
     ----------
@@ -867,7 +958,7 @@ def fig5_comparison_data(seed: int = SEED, fast: bool | None = None) -> dict[str
         ``times`` (K,) s; ``iterated_position_error`` (K,) m and ``iterated_rms`` m (N = 3);
         ``plain_horizons`` (P,) = (3, 5, 10, 15, 20); ``plain_position_errors`` (P, K) m;
         ``plain_rms`` (P,) m; ``plain_fallback_counts`` (P,); ``matching_horizon``;
-        ``matched`` (bool); ``iterated_fallback_count``; ``horizon`` (3); and ``seed``,
+        ``matched`` (bool); ``match_tolerance``; ``iterated_fallback_count``; ``horizon`` (3); and ``seed``,
         ``Ts``, ``n_steps``, ``fast``, ``scenario``, ``solver``, ``wind_estimate``,
         ``touchdown_time``, ``caption`` (with every RMS value).
     """
@@ -881,11 +972,12 @@ def fig5_comparison_data(seed: int = SEED, fast: bool | None = None) -> dict[str
     pl_err = np.stack([r.position_error for r in plain])
     pl_rms = _rms(pl_err)
     tried = {N: float(r) for N, r in zip(_FIG5_PLAIN, pl_rms, strict=True) if N in FIG5_PLAIN_HORIZONS}
-    good = [N for N in FIG5_PLAIN_HORIZONS if tried[N] <= it_rms]
+    good = [N for N in FIG5_PLAIN_HORIZONS if tried[N] <= it_rms * (1.0 + EQUAL_ACCURACY_TOLERANCE)]
     matched = bool(good)
     match = good[0] if matched else min(FIG5_PLAIN_HORIZONS, key=lambda N: tried[N])
     listing = ", ".join(f"N = {N}: {tried[N]:.3f} m" for N in FIG5_PLAIN_HORIZONS)
-    verdict = (f"the smallest N whose RMS error is <= the iterated N = {HORIZON} one is N = {match}" if matched else
+    verdict = (f"the smallest N whose RMS error is within {100 * EQUAL_ACCURACY_TOLERANCE:g} % of the iterated "
+               f"N = {HORIZON} one (or below it) is N = {match}" if matched else
                f"no tried N reaches the iterated N = {HORIZON} RMS error; the closest is N = {match}")
     caption = (
         f"Fig. 5: position errors on Sec. 5.1 (one wind realisation, seed {scenario.seed}, {iterated.n_steps} steps). "
@@ -904,6 +996,7 @@ def fig5_comparison_data(seed: int = SEED, fast: bool | None = None) -> dict[str
         "plain_fallback_counts": np.array([r.fallback_count for r in plain]),
         "matching_horizon": np.array(match),
         "matched": np.array(matched),
+        "match_tolerance": np.array(EQUAL_ACCURACY_TOLERANCE),
         "horizon": np.array(HORIZON),
         **_common(iterated, scenario, fast),
         "caption": np.array(caption),
@@ -935,7 +1028,8 @@ def fig5_comparison(out_dir: Path, fast: bool = False) -> list[Path]:
         ax.legend(loc="upper left", frameon=False, fontsize=10)
         ax.set_title("Fig. 5: iterated robust NMPC vs. classical NMPC (Sec. 5.3)")
         tried = ", ".join(f"{N}: {rms[N]:.2f}" for N in FIG5_PLAIN_HORIZONS)
-        how = (f"N = {match} is the smallest with RMS <= iterated N = {N3}" if bool(data["matched"]) else
+        tol = 100 * float(data["match_tolerance"])
+        how = (f"N = {match} is the smallest with RMS <= iterated N = {N3} (+{tol:g} %)" if bool(data["matched"]) else
                f"none matches the iterated N = {N3}; N = {match} is the closest")
         plotting.add_caption(fig, f"Sec. 5.1, seed {int(data['seed'])}. Plain NMPC RMS errors [m] for N = {tried}: "
                                   f"{how}.{_fast_note(data)}")
