@@ -35,9 +35,15 @@ Registered figures
 Closed-loop runs
 ----------------
 Figs. 2-5 run the paper's controller, the iterated robust NMPC (Algorithm 2) with N = 3 and
-Ts = 0.1 s on the seed-0 wind, and the variants they compare it with. Every run is cached in
-the process by ``(scenario, algorithm, horizon, seed, n_steps)`` (:func:`closed_loop`), so
-Figs. 3 and 4 share one simulation and Fig. 5 reuses the N = 3 run of Fig. 2.
+Ts = 0.1 s on the seed-0 wind, and the variants they compare it with, all with the controllers'
+defaults: the warm start (16) read literally (its last move rotor speeds 0, :data:`WARM_START`)
+and Algorithm 2's later passes bounded by the previous pass (:data:`BOUNDS`; docs/design.md,
+decisions 7 and 10). Sec. 5.2 is flown without wind (decision 8). Every run is cached in
+the process by ``(scenario, algorithm, horizon, seed, n_steps, options)`` (:func:`closed_loop`;
+``options`` are controller arguments such as ``warm_start="hover"``), so Figs. 3 and 4 share one
+simulation, Fig. 5 reuses the N = 3 run of Fig. 2, and the tests of the paper's claims reuse
+them all. :func:`applied_sequences` gives the whole sequence ``u*_k`` of each step of a run,
+which the reported tube (20) is computed for.
 :func:`precompute` runs the missing runs of some figures at once, in parallel with joblib
 when it is installed (one process per core), longest first; the data functions call it.
 :func:`clear_cache` forgets every run.
@@ -69,11 +75,11 @@ from .settings import fast_mode
 from .simulation import SimulationResult, simulate
 
 __all__ = [
-    "FAST_STEPS", "FIG2_HORIZONS", "FIG2_HORIZONS_FAST", "FIG5_PLAIN_HORIZONS", "FIGURES", "FIGURE_DATA",
+    "BOUNDS", "FAST_STEPS", "FIG2_HORIZONS", "FIG2_HORIZONS_FAST", "FIG5_PLAIN_HORIZONS", "FIGURES", "FIGURE_DATA",
     "FIGURE_RUNS", "HORIZON", "PAPER_FIGURE", "SEED", "applied_sequences", "clear_cache", "closed_loop",
     "fig1_wind", "fig1_wind_data",
     "fig2_climb", "fig2_climb_data", "fig3_spiral", "fig3_spiral_data", "fig4_spiral", "fig4_spiral_data",
-    "fig5_comparison", "fig5_comparison_data", "fig_data", "heading_error", "precompute", "register",
+    "fig5_comparison", "fig5_comparison_data", "fig_data", "heading_error", "precompute", "register", "WARM_START",
 ]
 
 Builder = Callable[[Path, bool], list[Path]]
@@ -527,7 +533,7 @@ def fig2_climb_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np.
         whole run; ``rms_position_errors_in_flight`` (H,) m, up to touchdown;
         ``rms_difference_to_N3`` (H,) m, ``|RMS(N) - RMS(3)|``; ``fallback_counts`` (H,).
         Also ``horizon`` (3), ``algorithm``, ``seed``, ``Ts``, ``n_steps``, ``fast``,
-        ``scenario``, ``solver``, ``wind_estimate``, ``touchdown_time`` (s) and ``caption``
+        ``scenario``, ``solver``, ``wind_estimate``, ``touchdown_time`` (s), ``warm_start``, ``bounds`` and ``caption``
         (the settings, with ``Scenario.caption()``).
     """
     fast = _fast(fast)
@@ -653,8 +659,11 @@ def _cost_figure(data, title: str, caption: str, path: Path) -> Path:
     fig, (ax, ax_r) = plotting.new_figure(2, 1, sharex=True, gridspec_kw={"height_ratios": (3.0, 1.2)})
     plotting.plot_costs(ax, t, data["J"], data["J0"])
     ax.set_xlabel("")
-    lo, hi = ax.get_ylim()
-    ax.set_ylim(lo, hi * 6.0)  # a decade of headroom for the legend
+    lo, _ = ax.get_ylim()
+    top = float(max(np.max(data["J0"]), np.max(data["J"])))
+    # The top fifth of the (log) axis kept free for the legend: J0 is nearly flat near the top under
+    # the paper's warm start (the cost of a last move without thrust), so a fixed factor would not do.
+    ax.set_ylim(lo, 10 ** ((np.log10(top) - 0.2 * np.log10(lo)) / 0.8))
     ax.legend(loc="upper center", ncols=2, frameon=False, fontsize=10)
     _mark_touchdown(ax, t_td, t_end, where="bottom")
     ratio = data["J"] / data["J0"]
@@ -769,7 +778,7 @@ def fig3_spiral_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np
         ``heading_error_max_deg`` and ``heading_error_rms_deg`` (degrees; NaN when the run is
         too short); ``heading_every`` (samples between arrows); ``touchdown_index``; and
         ``horizon``, ``algorithm``, ``seed``, ``Ts``, ``n_steps``, ``fast``, ``scenario``,
-        ``solver``, ``wind_estimate``, ``touchdown_time``, ``caption``.
+        ``solver``, ``wind_estimate``, ``touchdown_time``, ``warm_start``, ``bounds``, ``caption``.
     """
     fast = _fast(fast)
     result, scenario = _spiral(seed, fast)
@@ -801,9 +810,12 @@ def fig4_spiral_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np
     dict
         ``times`` (K,) s; ``u`` (K, 4) rad/s; ``hover_speed`` rad/s; ``J``, ``J0``, ``J_delta``,
         ``J0_delta`` (K,); ``iterations`` (K,); ``fallback_count``; the heading arrays of
-        :func:`fig3_spiral_data` (``heading_error`` ... ``heading_error_rms_deg``); and
+        :func:`fig3_spiral_data` (``heading_error`` ... ``heading_error_rms_deg``); what Sec. 5.2
+        says of the figure: ``spiral_window`` (2,) s, ``rotor_std_spiral`` and ``rotor_range_spiral``
+        (4,) rad/s over it, ``J_percentiles_spiral`` (5th, 50th, 95th), ``J_median_after_touchdown``,
+        ``J_last``; and
         ``horizon``, ``algorithm``, ``seed``, ``Ts``, ``n_steps``, ``fast``, ``scenario``,
-        ``solver``, ``wind_estimate``, ``touchdown_time``, ``caption``.
+        ``solver``, ``wind_estimate``, ``touchdown_time``, ``warm_start``, ``bounds``, ``caption``.
     """
     fast = _fast(fast)
     result, scenario = _spiral(seed, fast)
@@ -960,7 +972,7 @@ def fig5_comparison_data(seed: int = SEED, fast: bool | None = None) -> dict[str
         ``plain_rms`` (P,) m; ``plain_fallback_counts`` (P,); ``matching_horizon``;
         ``matched`` (bool); ``match_tolerance``; ``iterated_fallback_count``; ``horizon`` (3); and ``seed``,
         ``Ts``, ``n_steps``, ``fast``, ``scenario``, ``solver``, ``wind_estimate``,
-        ``touchdown_time``, ``caption`` (with every RMS value).
+        ``touchdown_time``, ``warm_start``, ``bounds``, ``caption`` (with every RMS value).
     """
     fast = _fast(fast)
     keys = _fig5_runs(seed, fast)
@@ -1031,7 +1043,7 @@ def fig5_comparison(out_dir: Path, fast: bool = False) -> list[Path]:
         tol = 100 * float(data["match_tolerance"])
         how = (f"N = {match} is the smallest with RMS <= iterated N = {N3} (+{tol:g} %)" if bool(data["matched"]) else
                f"none matches the iterated N = {N3}; N = {match} is the closest")
-        plotting.add_caption(fig, f"Sec. 5.1, seed {int(data['seed'])}. Plain NMPC RMS errors [m] for N = {tried}: "
-                                  f"{how}.{_fast_note(data)}")
+        plotting.add_caption(fig, f"Sec. 5.1, seed {int(data['seed'])}, warm start '{data['warm_start']}' for both. "
+                                  f"Plain NMPC RMS errors [m] for N = {tried}: {how}.{_fast_note(data)}")
         png = plotting.save_figure(fig, out_dir / "fig5_comparison.png")
     return [png, _save_data(out_dir, "fig5_comparison", data)]

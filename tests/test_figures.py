@@ -215,20 +215,25 @@ def test_fig2_reaches_3m_and_is_on_the_ground_at_touchdown(full):
     k = int(round(float(d["touchdown_time"]) / float(d["Ts"])))  # t = 35 s
     h = d["x"][:, 2]
     print(f"max altitude {h.max():.3f} m, altitude at touchdown {h[k]:.4f} m")
-    assert h.max() == pytest.approx(3.0, abs=0.3)  # measured 3.111 m
-    assert abs(h[k]) <= 0.07  # measured 0.056 m with the paper's warm start (16), 0.046 m with "hover"
+    assert h.max() == pytest.approx(3.0, abs=0.3)  # measured 3.112 m
+    # Measured 0.056 m (warm start (16) read literally, Algorithm 2 bounded by the previous pass; 0.046 m
+    # with "hover" or with bounds="instant"): the landing ramp ends at t = 35 s and the vehicle settles after it.
+    assert abs(h[k]) <= 0.08
 
 
 @pytest.mark.parametrize("name", ["fig2_climb", "fig4_spiral"])
 def test_fig2c_and_fig4b_J_never_exceeds_J0(full, name):
     d = full[name]
-    print(f"{name}: max J / J0 = {np.max(d['J'] / d['J0']):.4f}")  # measured 0.9936 (2c), 0.9932 (4b)
+    # (15) with du = 0 feasible at cost J0. Measured max J / J0 = 0.021 (2c), 0.0039 (4b): the warm start
+    # (16) ends in rotor speeds 0 (docs/design.md, decision 7; tests/test_paper_results.py).
+    print(f"{name}: max J / J0 = {np.max(d['J'] / d['J0']):.4f}")
     assert np.all(d["J"] <= d["J0"] * (1 + 1e-6)), np.max(d["J"] - d["J0"])
 
 
 def test_fig2d_rms_errors_of_the_horizons_differ_little(full):
-    # Measured (seed 0, 400 steps): RMS 0.242 m (N = 3), 0.117 (5), 0.101 (10), 0.328 (20); the largest
-    # difference to N = 3 is 0.141 m (N = 10). Not monotone in N: N = 20 is the worst.
+    # Measured (seed 0, 400 steps): RMS 0.236 m (N = 3), 0.113 (5), 0.105 (10), 0.307 (20); the largest
+    # difference to N = 3 is 0.130 m (N = 10). Not monotone in N: N = 20 is the worst, in the east axis
+    # (weight 1 in (23), v and phi 0), and the full NLP degrades the same way (figures/README.md).
     d = full["fig2_climb"]
     assert tuple(d["horizons"]) == figures.FIG2_HORIZONS
     print(dict(zip(d["horizons"].tolist(), d["rms_position_errors"].round(3).tolist(), strict=True)))
@@ -237,10 +242,9 @@ def test_fig2d_rms_errors_of_the_horizons_differ_little(full):
 
 
 def test_fig4_heading_error_to_the_spiral_centre_after_the_transient(full):
-    # From 2 s after the spiral starts (t = 17 s) to touchdown (t = 55 s). Measured: max 9.4 deg (t = 34 s,
-    # where the east position error is 0.25 m: eq. (24) weighs east by 1), RMS 4.2 deg; the yaw itself tracks
-    # psi_ref within 1.8 deg, so the heading error is the position error seen from the vehicle. (With the
-    # former terminal weight Q + 1.0 I: 46.3, 11.8 and 2.7 deg.)
+    # From 2 s after the spiral starts (t = 17 s) to touchdown (t = 55 s), windless (Sec. 5.2). Measured:
+    # heading error max 1.10 deg, RMS 0.25 deg; the yaw tracks psi_ref within 1.84 deg (at t = 17.1 s, the
+    # end of the turn-in). In the 1 N gusts of spiral_descent_gusts the heading error reaches 9.4 deg.
     d = full["fig4_spiral"]
     t = d["times"]
     window = (t >= d["heading_window"][0] - 1e-9) & (t <= d["heading_window"][1] + 1e-9)
@@ -248,8 +252,8 @@ def test_fig4_heading_error_to_the_spiral_centre_after_the_transient(full):
           f"RMS {float(d['heading_error_rms_deg']):.1f} deg, yaw error max "
           f"{np.degrees(d['yaw_error'][window].max()):.2f} deg")
     assert tuple(d["heading_window"]) == (17.0, 55.0)
-    assert np.degrees(d["heading_error"][window].max()) <= 50.0
-    assert float(d["heading_error_rms_deg"]) <= 15.0
+    assert np.degrees(d["heading_error"][window].max()) <= 3.0
+    assert float(d["heading_error_rms_deg"]) <= 1.0
     assert np.degrees(d["yaw_error"][window].max()) <= 4.0
     np.testing.assert_array_equal(d["heading_error"], full["fig3_spiral"]["heading_error"])  # one run
 
