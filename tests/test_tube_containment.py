@@ -91,7 +91,8 @@ def test_every_draw_lies_inside_the_reported_tube(monte_carlo):
     excess = np.maximum(x - upper, lower - x).max()
     print(f"{monte_carlo['name']}: {outside.size - outside.sum()} of {outside.size} draws inside, "
           f"largest excess {excess:.3g}")
-    # Measured at every state of both runs (262 144 + 332 288 draws): none outside, no tolerance needed.
+    # Measured at every state of both runs (204 288 and 332 288 draws, `tools/paper_results.py tube`): none
+    # outside, no tolerance needed.
     assert not outside.any(), f"{outside.sum()} draws outside, by up to {excess:.3g}"
 
 

@@ -5,6 +5,7 @@ Usage::
     .venv/bin/python tools/paper_results.py run SPEC [SPEC ...] --out DIR
     .venv/bin/python tools/paper_results.py lockstep SPEC [SPEC ...] --out DIR
     .venv/bin/python tools/paper_results.py table DIR
+    .venv/bin/python tools/paper_results.py tube DIR
 
 ``SPEC`` is ``scenario:algorithm:N[:warm_start[:bounds]]``, e.g.
 ``climb_forward_land:iterated:3:paper:instant`` or ``spiral_descent:plain:3:hover``; the scenario is a
@@ -18,7 +19,8 @@ measured wind held over the horizon) and writes ``DIR/<spec>.json`` (the summary
 each file as soon as its run ends. ``lockstep`` flies several closed loops of one scenario side by
 side, one step of each in turn, so that the CPU time per step (``time.process_time`` around
 ``solve``) of each is measured under the same machine load; it writes ``DIR/lockstep_<scenario>.json``.
-``table`` prints the markdown tables of the summaries found in ``DIR``.
+``table`` prints the markdown tables of the summaries found in ``DIR``; ``tube`` runs the Monte Carlo of
+the outer tube at every state of every run in ``DIR`` that reported one (docs/design.md, decision 9).
 
 What each summary holds: ``rms_position_error`` and ``max_position_error`` (m, whole run) and
 ``rms_in_flight`` (up to touchdown); ``fallbacks``; ``passes_per_instant`` (mean accepted passes of
@@ -197,9 +199,14 @@ def lockstep(specs: list[str], out: Path, n_steps: int | None = None) -> None:
     cpu = [[] for _ in loops]
     err = [[] for _ in loops]
     fallbacks = [0 for _ in loops]
-    for _, c in loops:
-        c.reset()
     Ts, wind = scenario.Ts, scenario.wind
+    # The terminal weights are cached per heading and shared by the controllers of a process: without
+    # this, the first controller of the lockstep would pay for every heading of the spiral.
+    x_ref_all, _ = scenario.reference(Ts * np.arange(scenario.n_steps + max(N_of) + 1))
+    for _, c in loops:
+        if hasattr(c, "precompute"):
+            c.precompute(x_ref_all)
+        c.reset()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
         for k in range(n_steps or scenario.n_steps):
@@ -227,6 +234,50 @@ def lockstep(specs: list[str], out: Path, n_steps: int | None = None) -> None:
     path = out / f"lockstep_{scenario.name}.json"
     path.write_text(json.dumps(rows, indent=1))
     print(json.dumps(rows, indent=1))
+
+
+def tube(folder: Path, draws: int = 512, seed: int = 1) -> None:
+    """Monte Carlo of the reported outer tube at every state of every run in ``folder`` with a tube.
+
+    At each step ``k`` the sequence ``u*_k`` the run applied and the tube it reported; ``draws``
+    wind sequences with ``|d_j| <= wind_bound`` (half at random corners of the box, the eight constant
+    corners among them, half uniform), each through the nonlinear map (CasADi's ``map`` of the map
+    ``model.step`` evaluates). Prints, per run, the draws outside, the largest worst ratio
+    ``|x - centre| / width``, the median worst ratio of the uniform draws and the worst ratio per stage.
+    """
+    model = _model()
+    step = model._step.map(draws)  # the function model.step and model.rollout evaluate, batched
+    rng = np.random.default_rng(seed)
+    half = draws // 2
+    for path in sorted(folder.glob("*.npz")):
+        z = np.load(path)
+        if "tube_lower" not in z.files:
+            continue
+        spec = json.loads(path.with_suffix(".json").read_text())
+        bound = SCENARIOS[spec["scenario"]](SEED).wind_bound
+        N = z["plans"].shape[1]
+        outside, total, worst, medians, stage = 0, 0, 0.0, [], np.zeros(N + 1)
+        for k in range(1, len(z["t"])):
+            lo, hi = z["tube_lower"][k], z["tube_upper"][k]
+            corners = bound * rng.choice([-1.0, 1.0], size=(half, N, 3))
+            corners[:8] = bound * np.array(np.meshgrid(*[[-1.0, 1.0]] * 3)).reshape(3, -1).T[:, None, :]
+            winds = np.concatenate([corners, rng.uniform(-bound, bound, size=(draws - half, N, 3))])
+            x = np.empty((draws, N + 1, model.nx))
+            x[:, 0] = z["x"][k]
+            for i in range(N):
+                x[:, i + 1] = step(x[:, i].T, np.repeat(z["plans"][k][i][:, None], draws, axis=1),
+                                   winds[:, i].T).full().T
+            outside += int(np.sum(~np.all((x >= lo) & (x <= hi), axis=(1, 2))))
+            total += draws
+            centre, width = (lo + hi) / 2, (hi - lo) / 2
+            ratio = np.where(width > 0, np.abs(x - centre) / np.where(width > 0, width, 1.0), 0.0)
+            per_draw = ratio.max(axis=(1, 2))
+            worst = max(worst, float(per_draw.max()))
+            medians.append(float(np.median(per_draw[half:])))
+            stage = np.maximum(stage, ratio.max(axis=(0, 2)))
+        print(json.dumps({"run": spec["spec"], "states": len(z["t"]) - 1, "draws": total, "outside": outside,
+                          "worst_ratio": worst, "median_worst_ratio_uniform": float(np.median(medians)),
+                          "worst_ratio_per_stage": stage.round(4).tolist()}), flush=True)
 
 
 def table(folder: Path) -> None:
@@ -262,13 +313,16 @@ def main(argv=None) -> int:
         p.add_argument("--steps", type=int, default=None, help="first steps only (a smoke test)")
     sub.choices["run"].add_argument("--Q", type=lambda v: [float(q) for q in v.split(",")], default=None,
                                     help="diagonal of another stage weight, 12 comma-separated values")
-    p = sub.add_parser("table")
-    p.add_argument("folder", type=Path)
+    for name in ("table", "tube"):
+        p = sub.add_parser(name)
+        p.add_argument("folder", type=Path)
     args = parser.parse_args(argv)
     if args.command == "run":
         run(args.specs, args.out, args.steps, args.Q)
     elif args.command == "lockstep":
         lockstep(args.specs, args.out, args.steps)
+    elif args.command == "tube":
+        tube(args.folder)
     else:
         table(args.folder)
     return 0
