@@ -2,7 +2,8 @@
 
 A solver that raises at one step (a bug in a solver, a numerical error inside CasADi) must cost that step
 only: the step applies the warm start u^0 with ``fallback=True`` and a ``solver_error`` status, and the
-closed loop finishes. The direct Clarabel backend already does this; the cvxpy backend and IPOPT must too.
+closed loop finishes. Every backend does: the direct one (a solver driven in place), the cvxpy one
+(``Problem.solve``) and IPOPT.
 """
 
 from __future__ import annotations
@@ -49,14 +50,12 @@ def assert_falls_back_at(result, steps):
 def test_the_direct_backend_falls_back_when_the_solver_raises(setting):
     model, sc = setting
     ctrl = PlainNMPC(model, sc.Q, sc.R)
-    ctrl.solve(*_step0(sc))  # compile the program, then make its solve fail twice
-    ctrl._program.solve = Failing(ctrl._program.solve, FAIL_AT, RuntimeError("solver crashed"))
+    assert ctrl.backend == "direct"
+    adapter = ctrl._backend_impl.adapter  # the solver driven in place (backends/inplace.py)
+    adapter.solve = Failing(adapter.solve, FAIL_AT, RuntimeError("solver crashed"))
     assert_falls_back_at(simulate(ctrl, sc, n_steps=STEPS), FAIL_AT)
 
 
-@pytest.mark.xfail(strict=True, reason="fix in algorithms/ (lead): the cvxpy backend ends the run on any exception "
-                                       "other than cvxpy.SolverError (issue 14 item 8)")
-@pytest.mark.filterwarnings("ignore:simulation of plain stopped early:RuntimeWarning")
 def test_the_cvxpy_backend_falls_back_when_the_solver_raises(setting):
     model, sc = setting
     ctrl = PlainNMPC(model, sc.Q, sc.R, backend="cvxpy")

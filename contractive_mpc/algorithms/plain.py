@@ -200,7 +200,9 @@ class PlainNMPC:
         self.u_upper = np.asarray(model.model.input_upper, dtype=float)
         self._L_Q, self._L_R = weight_factor(self.Q), weight_factor(self.R)
         try:
-            self._envelope = tuple(np.asarray(b, dtype=float) for b in model.model.state_envelope)
+            lower, upper = (np.asarray(b, dtype=float) for b in model.model.state_envelope)
+            mask = np.asarray(model.model.envelope_states, dtype=bool)
+            self._envelope = (np.where(mask, lower, -np.inf), np.where(mask, upper, np.inf))
         except (NotImplementedError, TypeError, AttributeError):
             self._envelope = None
         self._user_groups: dict[str, tuple[tuple, cp.Expression | None]] = {}

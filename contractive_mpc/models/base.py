@@ -108,6 +108,15 @@ class Model(ABC):
         """
 
     @property
+    def envelope_states(self) -> np.ndarray:
+        """Mask of the states whose range matters for the linearization (the controllers warn outside it).
+
+        All by default; a model whose ``f`` does not depend on some states, or only
+        periodically, leaves them out (their range does not change the Hessian supremum).
+        """
+        return np.ones(self.nx, dtype=bool)
+
+    @property
     @abstractmethod
     def input_lower(self) -> np.ndarray:
         """Lower input bounds, the set U of (5)."""

@@ -150,6 +150,13 @@ class Quadcopter(Model):
         upper = np.array([100.0, 100.0, 100.0, 3.0, 3.0, 3.0, 0.5, 0.5, math.pi, 2.0, 2.0, 2.0])
         return -upper, upper
 
+    @property
+    def envelope_states(self) -> np.ndarray:
+        """Velocities, roll, pitch and rates: positions do not enter ``f``, yaw only through sin and cos."""
+        mask = np.ones(12, dtype=bool)
+        mask[[0, 1, 2, 8]] = False
+        return mask
+
     @cached_property
     def input_lower(self) -> np.ndarray:
         return np.full(4, self.input_range[0] * self.hover_speed)
