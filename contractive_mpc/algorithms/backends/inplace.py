@@ -330,10 +330,14 @@ class PiqpInPlace(InPlaceSolver):
                            iterations=int(result.info.iter), solver_time=elapsed)
 
 
+# DAQP on the QP condensed to its free variables (DaqpInPlace when it cannot be condensed,
+# or with solver_options={"condense": False}); it builds on the classes above.
+from .condensing import DaqpCondensed  # noqa: E402
+
 #: The solvers this package drives in place, by cvxpy name; any other installed cvxpy solver
 #: runs through ``Problem.solve`` (:mod:`~contractive_mpc.algorithms.backends.cvxpy_solve`).
 IN_PLACE_SOLVERS: dict[str, type[InPlaceSolver]] = {
     "CLARABEL": ClarabelInPlace,
-    "DAQP": DaqpInPlace,
+    "DAQP": DaqpCondensed,
     "PIQP": PiqpInPlace,
 }
