@@ -359,3 +359,47 @@ def test_warm_started_solves_equal_cold_ones_and_reset_forgets(model, climb):
     assert max(warm_iterations) <= 1  # a repeated solve starts at its own optimum
     ctrl.reset()
     assert np.array_equal(adapter._warm, adapter._cold)
+
+
+# ---------------------------------------------------------------- generic QPs (the plan knows no MPC)
+def _generic_problem(kind: str):
+    """Small QPs that reach the paths the package's problems do not: a dense P, a bounded dependent variable."""
+    x = cp.Variable(3, name="x")
+    t = cp.Parameter(3, name="t", value=np.array([2.0, -1.0, 0.5]))
+    if kind == "dense P":
+        W = np.array([[2.0, 0.5, 0.1], [0.5, 1.0, 0.2], [0.1, 0.2, 1.5]])
+        constraints = [x[0] + x[1] + x[2] == 1, x[1] == 0.5 * x[2] + t[2], x <= 1.2]
+        # (x - t)' W (x - t) up to a constant, written DPP (a Parameter inside quad_form is not).
+        return cp.Problem(cp.Minimize(cp.quad_form(x, W) - 2 * (W @ t) @ x), constraints), x
+    # s >= 0 is the pivot of its row (the larger constant coefficient): its bound becomes a row.
+    s = cp.Variable(nonneg=True, name="s")
+    constraints = [x[0] + 2 * s == 1, x[0] + x[1] == t[1] + 3, x[0] <= 5, x[2] >= -1]
+    return cp.Problem(cp.Minimize(cp.sum_squares(x - t) + s), constraints), x
+
+
+@pytest.mark.parametrize("kind", ["dense P", "bounded dependent"])
+def test_generic_qps_condense_to_problem_solve(kind):
+    problem, x = _generic_problem(kind)
+    compiled = CompiledProblem(problem, "DAQP")
+    adapter = DaqpCondensed(compiled)
+    assert adapter.condensed
+    if kind == "bounded dependent":
+        assert adapter.plan.dep_bounded.size == 1
+    else:
+        assert adapter.plan._P is not None  # the general (non-diagonal) P path
+    raw = adapter.solve()
+    assert raw.status == cp.OPTIMAL
+    compiled.write(raw.x, raw.z)
+    got = {v.name(): np.array(v.value, dtype=float) for v in problem.variables()}
+    duals = [np.array(c.dual_value, dtype=float) for c in problem.constraints]
+    problem.solve(solver=cp.CLARABEL, **TIGHT_CLARABEL)
+    for v in problem.variables():
+        np.testing.assert_allclose(got[v.name()], v.value, atol=PRIMAL_ATOL, err_msg=v.name())
+    assert raw.value == pytest.approx(problem.value, rel=OBJECTIVE_RTOL)
+    for mine, con in zip(duals, problem.constraints, strict=True):
+        ref = np.asarray(con.dual_value, dtype=float)
+        np.testing.assert_allclose(mine, ref, atol=DUAL_RTOL * max(1.0, np.max(np.abs(ref))), err_msg=str(con))
+    if kind == "dense P":  # x0 <= 1.2 binds (its target is 2)
+        assert np.max(duals[2]) > 1e-2
+    if kind == "bounded dependent":  # the bound of s binds: x0 = 1 instead of its target 2
+        assert got["s"] == pytest.approx(0.0, abs=1e-9) and got["x"][0] == pytest.approx(1.0, abs=1e-9)

@@ -31,13 +31,25 @@ eliminated: the auxiliary definitions first, then the model (9) from the last st
 then the initial state. Rows that cannot be eliminated this way stay as equality rows of
 the condensed QP (DAQP takes them as equalities).
 
-*Per solve* (:meth:`CondensingPlan.condense`). With ``F`` the free variables ``y`` and
-``D`` the dependent ones, the pivot rows ``T x_D + A_F y + b_piv = 0`` give
-``x = Z [y; 1]`` with ``Z_D = -T^{-1} [A_F, b_piv]`` and ``Z_F = [I, 0]`` (one triangular
-solve with ``nf + 1`` right-hand sides). The condensed QP is ``min 1/2 y'Hy + f'y`` with
-``H = Z_y' P Z_y``, ``f = Z_y'(P z_0 + q)``, and the remaining rows ``A_r Z [y; 1] + b_r``.
-Inequality rows with one constant entry in a free column are simple bounds of ``y`` for
-DAQP (so are bounds of free variables); bounds of dependent variables become rows.
+The dependent variables are then grouped in *levels* (a variable's level is one more than
+the highest level among the dependent variables of its row): the rows of one level depend
+only on lower levels, and within a level the pivot block is diagonal. For (14) there are
+N + 2 levels: the initial state and the inputs' residuals, then each stage's state with the
+residual of the stage before, then the terminal residual. The free variables are ordered by
+how many dependent variables they reach (the first inputs first), so that each row of ``Z``
+below is structurally zero beyond a prefix of its columns, computed once.
+
+*Per solve* (:meth:`CondensingPlan.condense`). With ``y`` the free variables and ``x_D``
+the dependent ones, the pivot rows ``T x_D + A_F y + b_piv = 0`` give ``x = Z [1; y]``
+with ``Z_D = -T^{-1} [b_piv, A_F]`` and ``Z_F = [0, I]``, by forward substitution one level
+at a time (one small dense product per level, on the prefix of the columns that can be
+nonzero). The condensed QP is ``min 1/2 y'Hy + f'y`` with ``H = Z_y' P Z_y`` and
+``f = Z_y'(P z_0 + q)`` (for a diagonal ``P``, as cvxpy's ``sum_squares`` gives, ``H = X'X``
+with ``X = sqrt(P) Z`` over row groups of similar prefix width), and the kept rows
+``A_r Z [1; y] + b_r``. Inequality rows with one constant entry in a free column are simple
+bounds of ``y`` for DAQP (so are bounds of free variables); bounds of dependent variables
+become two-sided rows. Measured against one dense triangular solve and one sparse one on
+the same partition: ``benchmarks/bench_qp.py``, section 2.
 
 *Duals.* The compiled QP's multipliers are those of cvxpy's QP-solver interfaces (the
 convention of :class:`~contractive_mpc.algorithms.backends.inplace.DaqpInPlace` and
@@ -47,10 +59,12 @@ convention of :class:`~contractive_mpc.algorithms.backends.inplace.DaqpInPlace` 
 
 with ``mu`` the bounds' multipliers (positive at an upper bound). The condensed QP's KKT
 conditions are ``Z_y'`` times these, so DAQP's multipliers of the rows it keeps are the
-compiled QP's multipliers of the same rows. The eliminated rows' multipliers follow from
-the stationarity rows of the dependent columns: ``T' z_piv = -(P x + q + A_r' z_r - ... +
-mu)_D``, one transposed triangular solve. Stationarity on the free columns then holds by
-the condensed KKT conditions.
+compiled QP's multipliers of the same rows (a simple bound ``y_j >= -b_r / a_r`` taken from
+a row ``a_r y_j + b_r >= 0`` gives ``z_r = -lam_j / a_r``). The eliminated rows' multipliers
+follow from the stationarity rows of the dependent columns, where they are the only
+unknowns: ``T' z_piv = -(P x + q + A_kept' (+-z_kept) + mu)_D``, back substitution through
+the levels from the last one down. Stationarity on the free columns then holds by the
+condensed KKT conditions, and primal feasibility of the eliminated rows by construction.
 """
 
 from __future__ import annotations
@@ -317,7 +331,7 @@ class CondensingPlan:
             if np.array_equal(P_rows, P_cols):
                 self._diag_pos = pos[P_cols]
                 self._diag = np.zeros(n)
-                self._root = np.zeros(n)
+                self._last_P = None
                 self._H_groups = _width_groups(self._diag_pos, self._row_width[self._diag_pos])
             else:
                 coded = sp.csr_array((np.arange(1.0, P_rows.size + 1), (pos[P_rows], pos[P_cols])), shape=(n, n))
@@ -353,21 +367,31 @@ class CondensingPlan:
         qp = q[self.perm]
         if self._diag is not None:
             # H = Z' diag(d) Z, row groups of similar width, each over its nonzero prefix.
-            # P is positive semidefinite, so d >= 0 and Z'DZ = X'X with X = sqrt(d) Z.
-            self._diag[self._diag_pos] = P_values
-            root = self._root
-            root[self._diag_pos] = np.sqrt(np.maximum(P_values, 0.0))
-            Hf = np.zeros((self.width, self.width))
-            for where, width in self._H_groups:
-                X = Z[where, :width] * root[where, None]
-                Hf[:width, :width] += X.T @ X
+            # P is positive semidefinite, so d >= 0 and Z'DZ = X'X with X = sqrt(d) Z. The
+            # roots are kept while P does not change (cvxpy's sum_squares: P = 2 I, always).
+            if self._last_P is None or not np.array_equal(P_values, self._last_P):
+                self._diag[self._diag_pos] = P_values
+                root = np.sqrt(np.maximum(self._diag, 0.0))
+                self._group_roots = [root[where, None] for where, _ in self._H_groups]
+                self._last_P = P_values.copy()
+            groups = self._H_groups
+            if len(groups) == 1 and groups[0][1] == self.width:
+                X = Z[groups[0][0]] * self._group_roots[0]
+                Hf = X.T @ X
+            else:
+                Hf = np.zeros((self.width, self.width))
+                for (where, width), root in zip(groups, self._group_roots, strict=True):
+                    X = Z[where, :width] * root
+                    Hf[:width, :width] += X.T @ X
         elif self._P is not None:
             self._P.data[:] = P_values[self._P_src]
             Hf = Z.T @ (self._P @ Z)
         else:
             Hf = np.zeros((self.width, self.width))
         H = Hf[1:, 1:]
-        H = 0.5 * (H + H.T)
+        # X'X is symmetric as computed; Z'(PZ) only up to rounding. (DAQP reads H's buffer as
+        # C-contiguous without checking: never hand it the view.)
+        H = 0.5 * (H + H.T) if self._P is not None else np.ascontiguousarray(H)
         f = Hf[1:, 0] + Z[:, 1:].T @ qp
         if self.rest_rows.size:
             self._A_rest.data[:] = A_values[self._r_src]
@@ -449,11 +473,10 @@ def _width_groups(positions: np.ndarray, widths: np.ndarray) -> list[tuple[np.nd
     best[0] = 0.0
     cut = np.zeros(g + 1, dtype=np.int64)
     starts = np.concatenate([[0], ends])
-    for j in range(1, g + 1):  # best[j]: the first j distinct widths grouped
-        for i in range(j):
-            cost = best[i] + (ends[j - 1] - starts[i]) * float(values[j - 1]) ** 2 + _GROUP_OVERHEAD
-            if cost < best[j]:
-                best[j], cut[j] = cost, i
+    for j in range(1, g + 1):  # best[j]: the first j distinct widths grouped; the last group from i
+        cost = best[:j] + (ends[j - 1] - starts[:j]) * float(values[j - 1]) ** 2 + _GROUP_OVERHEAD
+        cut[j] = int(np.argmin(cost))
+        best[j] = cost[cut[j]]
     groups = []
     j = g
     while j > 0:
@@ -565,6 +588,7 @@ class DaqpCondensed(InPlaceSolver):
         self._cold = np.zeros(nb + mA, dtype=np.int32)
         self._cold[nb: nb + n_eq] = 5  # equalities
         self._warm = self._cold
+        self._free_rows = self._cold != 5  # the bounds and rows that may be inactive
         self._lower[nb + n_eq: nb + n_rest] = -_BIG
         if nb:
             self._lower[:nb] = plan.free_lower
@@ -591,8 +615,9 @@ class DaqpCondensed(InPlaceSolver):
         lam = np.asarray(info["lam"], dtype=float)
         if exitflag > 0:
             # DAQP's sense bits: 1 active, 2 at the lower bound, 4 immutable (5: equality).
-            self._warm = np.where(lam != 0.0, np.where(lam < 0.0, 3, 1), 0).astype(np.int32)
-            self._warm[self._cold == 5] = 5
+            warm = self._cold | (lam != 0.0)
+            warm[self._free_rows & (lam < 0.0)] |= 2
+            self._warm = warm
         else:
             self._warm = self._cold
         return np.asarray(y, dtype=float), int(exitflag), info, lam
