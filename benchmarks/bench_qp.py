@@ -19,8 +19,9 @@ what the process did. The script prints Markdown tables and asserts nothing. Sec
    (``TubeRobustNMPC(qp_solver=...)._backend_impl.qp``), at N = 3, 5, 10, 20, 50. A solve is
    ``DirectSolve.solve``: reading the Parameters, forming the data, the solver (condensing
    included), writing Variables and duals. Routes: ``DAQP condensed`` (the package's
-   default, ``backends/condensing.py``), ``DAQP condensed, Model`` (the same with a
-   ``daqp.Model`` updated in place instead of ``daqp.solve``), ``DAQP dense`` (the whole QP,
+   default, ``backends/condensing.py``: a ``daqp.Model`` updated in place up to
+   ``DaqpCondensed.MODEL_MAX_FREE`` free variables, ``daqp.solve`` from the last active set
+   above), the same with either DAQP route forced, ``DAQP dense`` (the whole QP,
    DAQP's equality reduction: ``solver_options={"condense": False}``), ``PIQP`` (sparse),
    ``CLARABEL``. Dense DAQP is skipped above N = 20 (seconds per solve).
 2. **The condensing step alone** (compiled data of one instant -> ``H, f`` and the kept rows),
@@ -97,30 +98,17 @@ class Timed:
 # ---------------------------------------------------------------------------------------------
 ROUTES = {  # label -> (solver name, options)
     "DAQP condensed": ("DAQP", {}),
-    "DAQP condensed, Model": ("DAQP", {}),  # the adapter patched below
+    "DAQP condensed, Model": ("DAQP", {}),  # the route forced below
+    "DAQP condensed, daqp.solve": ("DAQP", {}),
     "DAQP dense": ("DAQP", {"condense": False}),
     "PIQP": ("PIQP", {}),
     "CLARABEL": ("CLARABEL", {}),
 }
 
 
-def use_model_route(adapter) -> None:
-    """Drive a condensed adapter's DAQP through a ``daqp.Model`` updated in place (section 1's variant)."""
-    import daqp
-
-    state = {"model": None}
-
-    def model_solve(H, f, A, upper, lower):
-        if state["model"] is None:
-            state["model"] = daqp.Model()
-            state["model"].settings = dict(adapter._settings)
-            state["model"].setup(H, f, A, upper, lower, adapter._cold)
-        else:
-            state["model"].update(H=H, f=f, A=A if A.size else None, bupper=upper, blower=lower)
-        y, _, exitflag, info = state["model"].solve()
-        return np.asarray(y, dtype=float), int(exitflag), info, np.asarray(info["lam"], dtype=float)
-
-    adapter._daqp_solve = model_solve
+def force_daqp_route(adapter, route: str) -> None:
+    """Make a condensed adapter take one DAQP route whatever its size (section 1's variants)."""
+    adapter.MODEL_MAX_FREE = 10**9 if route == "Model" else -1
 
 
 def build(problem: str, route: str, N: int, model, sc):
@@ -137,8 +125,8 @@ def build(problem: str, route: str, N: int, model, sc):
         backend = ctrl._backend_impl
         if problem.endswith("box binding"):
             ctrl.u_lower, ctrl.u_upper = np.full(4, TIGHT_BOX[0]), np.full(4, TIGHT_BOX[1])
-    if route.endswith("Model"):
-        use_model_route(backend.adapter)
+    if route.startswith("DAQP condensed, "):
+        force_daqp_route(backend.adapter, route.split(", ")[1])
     timer = Timed(backend.solve)
     backend.solve = timer
     return ctrl, timer

@@ -551,15 +551,21 @@ class DaqpCondensed(InPlaceSolver):
     multiplier is ``z``, as in ``DaqpInPlace``), the kept inequality rows ``-G y <= g``, and
     the bounds of dependent variables as two-sided rows.
 
-    Each solve is one ``daqp.solve`` call whose ``sense`` marks the constraints active at the
-    previous solve (DAQP's warm start): measured faster than updating a ``daqp.Model``, whose
-    ``update`` of ``H`` costs about three times a fresh set-up (1.96 ms against 0.67 ms at 200
-    variables; benchmarks/bench_qp.py), with the same iteration counts. :meth:`reset` forgets
-    the active set.
+    Both DAQP routes start from the active set of the previous solve (the same iteration
+    counts, measured): up to :attr:`MODEL_MAX_FREE` free variables a ``daqp.Model`` set up
+    once and updated in place (its working set carries over), which saves the set-up of a
+    fresh call; above it one ``daqp.solve`` per solve whose ``sense`` marks the constraints
+    active at the previous solve, because ``Model.update`` of ``H`` grows to three times a
+    fresh set-up (1.96 ms against 0.67 ms at 200 variables). benchmarks/bench_qp.py,
+    sections 1 and 2b. :meth:`reset` forgets the active set.
     """
 
     name = "DAQP"
     defaults = {**DaqpInPlace.defaults, "condense": True}
+    #: Largest number of free variables for the ``daqp.Model`` route (N = 12 for (14)): 5-10 %
+    #: faster per solve than ``daqp.solve`` at N <= 10 (12-40 free variables), 7-35 % slower
+    #: at N >= 20 (80 and more), measured in one run of benchmarks/bench_qp.py.
+    MODEL_MAX_FREE = 48
 
     def __init__(self, compiled, options=None):
         super().__init__(compiled, options)
@@ -602,7 +608,7 @@ class DaqpCondensed(InPlaceSolver):
         DaqpInPlace.check_options({key: value for key, value in options.items() if key != "condense"})
 
     def reset(self) -> None:
-        """Forget the active set (and the dense adapter's workspace)."""
+        """Forget the active set: the DAQP workspace or the warm ``sense`` (or the dense adapter's)."""
         super().reset()
         if self.condensed:
             self._warm = self._cold
@@ -610,7 +616,19 @@ class DaqpCondensed(InPlaceSolver):
             self._dense.reset()
 
     def _daqp_solve(self, H, f, A, upper, lower):
-        """One DAQP solve from the last active set: ``(y, exitflag, info)``."""
+        """One DAQP solve from the last active set: ``(y, exitflag, info, lam)``."""
+        if self.plan.n_free <= self.MODEL_MAX_FREE:
+            if self._solver is None:
+                self._solver = self._daqp.Model()
+                self._solver.settings = dict(self._settings)
+                self._solver.setup(H, f, A, upper, lower, self._cold.copy())
+            else:
+                # update refuses an empty A (every row a simple bound): leave it out then.
+                self._solver.update(H=H, f=f, A=A if A.size else None, bupper=upper, blower=lower)
+            y, _, exitflag, info = self._solver.solve()
+            if exitflag <= 0:
+                self._solver = None  # a failed solve leaves no working set worth keeping
+            return np.asarray(y, dtype=float), int(exitflag), info, np.asarray(info["lam"], dtype=float)
         y, _, exitflag, info = self._daqp.solve(H, f, A, upper, lower, self._warm, **self._settings)
         lam = np.asarray(info["lam"], dtype=float)
         if exitflag > 0:
@@ -647,6 +665,12 @@ class DaqpCondensed(InPlaceSolver):
             lower[plan._lower_j] = -b[plan._lower_rows] / plan._lower_a
         if plan._upper_j.size:
             upper[plan._upper_j] = -b[plan._upper_rows] / plan._upper_a
+        if np.any(lower > upper):
+            # An empty box or row range: infeasible as it stands. daqp.solve says so, but a
+            # daqp.Model updated to such bounds reports its previous point optimal (DAQP
+            # 0.11.0, measured), so the check is made here for both routes.
+            return RawSolution(status=cp.INFEASIBLE, x=None, z=None, value=float("nan"), iterations=0,
+                               solver_time=time.perf_counter() - start)
         y, exitflag, info, lam = self._daqp_solve(H, f, A, upper, lower)
         status = _DAQP_STATUS.get(exitflag, cp.SOLVER_ERROR)
         iterations = int(info["iterations"])
