@@ -16,7 +16,7 @@ what the process did. The script prints Markdown tables and asserts nothing. Sec
    plain problem (14) (``PlainNMPC(solver=...)``), the same with the input box binding
    (bounds 207-218 rad/s around hover, so that the active set is not empty), and the QP
    that the QP-first screening of the tube controller solves
-   (``TubeRobustNMPC(qp_solver=...)._backend_impl.qp``), at N = 3, 5, 10, 20, 50. A solve is
+   (``TubeRobustNMPC(qp_solver=...)._backend_impl.qp``), at N = 3, 5, 10, 20, 30, 40, 50. A solve is
    ``DirectSolve.solve``: reading the Parameters, forming the data, the solver (condensing
    included), writing Variables and duals. Routes: ``DAQP condensed`` (the package's
    default, ``backends/condensing.py``: a ``daqp.Model`` updated in place up to
@@ -28,8 +28,8 @@ what the process did. The script prints Markdown tables and asserts nothing. Sec
    by three routes on the same partition: the package's level-by-level substitution; one
    dense triangular solve (``scipy.linalg.solve_triangular``) and a dense ``Z'PZ``; one sparse
    triangular solve (``scipy.sparse.linalg.spsolve_triangular``) and a sparse ``P Z``.
-   Then DAQP on the condensed QP of that instant: ``daqp.solve`` with the previous active
-   set against ``daqp.Model.update`` + ``solve``.
+   Then DAQP on the condensed QP of that instant: ``daqp.solve`` warm (``sense`` marking the
+   active set) and cold against ``daqp.Model.update`` + ``solve`` (its working set kept).
 3. **Per step**: ``PlainNMPC`` and ``IteratedRobustNMPC`` at N = 3 and 10 with each QP
    solver (for iterated also ``qp_solver=None``: the cone program at every pass), with the
    package's CasADi + IPOPT baseline in the same run; ``controller.solve`` (linearization,
@@ -47,7 +47,7 @@ from functools import partial
 import numpy as np
 from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
 
-HORIZONS = (3, 5, 10, 20, 50)
+HORIZONS = (3, 5, 10, 20, 30, 40, 50)  # 30 and 40 to place the crossover with PIQP
 DENSE_DAQP_MAX_N = 20
 STEP_HORIZONS = (3, 10)
 TIGHT_BOX = (207.0, 218.0)  # rad/s, around hover (212.7): the box binds along the climb
@@ -230,8 +230,9 @@ def section_routes(model, sc, horizons, reps) -> None:
     for N in horizons:
         ctrl = PlainNMPC(model, sc.Q, sc.R, horizon=N, solver="DAQP")
         ctrl.u_lower, ctrl.u_upper = np.full(4, TIGHT_BOX[0]), np.full(4, TIGHT_BOX[1])
-        simulate(ctrl, sc, n_steps=30)  # an instant of the climb, the box binding
         adapter, c = ctrl._backend_impl.adapter, ctrl._backend_impl.compiled
+        force_daqp_route(adapter, "daqp.solve")  # so that adapter._warm is the last solve's active set
+        simulate(ctrl, sc, n_steps=30)  # an instant of the climb, the box binding
         plan = adapter.plan
         c.read_parameters()
         P_values, q, A_values, b, _ = c.form_values()
@@ -258,7 +259,9 @@ def section_routes(model, sc, horizons, reps) -> None:
             wall, cpu = median_time(fn, r)
             rows.append([N, f"{plan.n_pivots}/{plan.n_free}", label, us(wall), us(cpu), f"{agree:.0e}"])
 
-        # DAQP on this instant's condensed QP, from the active set of the solve before.
+        # DAQP on this instant's condensed QP. Both warm routes start from this instant's own
+        # optimal active set (the last solve of the loop was this instant): the best case of a
+        # warm start, the same for both, so the rows compare the calls themselves.
         H, f, G, qp = plan.condense(P_values, q, A_values, b)
         A, upper, lower = adapter._A, adapter._upper.copy(), adapter._lower.copy()
         warm = adapter._warm.copy()
@@ -268,10 +271,10 @@ def section_routes(model, sc, horizons, reps) -> None:
         m.settings = dict(settings)
         m.setup(H, f, A, upper, lower, adapter._cold.copy())
         m.solve()
-        for label, fn in [("daqp.solve, previous active set", partial(daqp.solve, H, f, A, upper, lower, warm,
-                                                                      **settings)),
+        for label, fn in [("daqp.solve, warm (sense = active set)", partial(daqp.solve, H, f, A, upper, lower,
+                                                                            warm, **settings)),
                           ("daqp.solve, cold", partial(daqp.solve, H, f, A, upper, lower, adapter._cold, **settings)),
-                          ("Model.update(H, f, bounds) + solve",
+                          ("Model.update(H, f, bounds) + solve, warm",
                            partial(model_update_solve, m, H, f, A, upper, lower))]:
             wall, cpu = median_time(fn, r)
             daqp_rows.append([N, plan.n_free, int(np.sum(np.asarray(info["lam"]) != 0)), label, us(wall), us(cpu)])
