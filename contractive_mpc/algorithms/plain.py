@@ -57,9 +57,11 @@ from .result import SolveResult
 #: literally (rotor speeds 0), ``"hover"`` reads it as the reference input (``u~ = 0``).
 WARM_STARTS = ("paper", "hover")
 
-# Largest number of decision entries (dx and du) for which "auto" picks the dense active-set
-# QP solver DAQP; above it the sparse interior-point PIQP (see benchmarks/README.md).
-DENSE_QP_LIMIT = 400
+# Largest number of decision entries (dx and du, 16 N + 12 for the quadcopter) for which "auto"
+# picks DAQP on the condensed QP (backends/condensing.py); above it the sparse interior-point
+# PIQP. Measured per QP solve in closed loop (benchmarks/bench_qp.py): condensed DAQP 1.3-3.3x
+# faster than PIQP through N = 40 (n = 652), even at N = 50 (n = 812).
+DENSE_QP_LIMIT = 652
 
 # Constraint violation (in the constraint's own units, relative to 1 + |rhs|) below which an
 # "optimal_inaccurate" solution is verified feasible and applied; see PlainNMPC._accept.
