@@ -150,7 +150,7 @@ def linearize(model: DiscreteModel, x, u, d=None) -> Linearization:
     return Linearization(x=x, u=u, d=d, A=A, B_u=Bu, B_d=Bd, residual=F - x[1:])
 
 
-def linearize_rollout(model: DiscreteModel, x0, u, d=None) -> Linearization:
+def linearize_rollout(model: DiscreteModel, x0, u, d=None, *, check_inputs: bool = True) -> Linearization:
     """Linearize along the nonlinear prediction from ``x0`` under ``u`` (Algorithm 1, Step 1-2).
 
     Parameters
@@ -163,6 +163,10 @@ def linearize_rollout(model: DiscreteModel, x0, u, d=None) -> Linearization:
         Input sequence, e.g. the warm start ``u^0`` of (16).
     d : array_like, shape (N, nd), optional
         Disturbance estimate over the horizon; zero when omitted.
+    check_inputs : bool, optional
+        Validate ``model``, ``x0``, ``u`` and ``d``. The controllers pass False on their
+        per-step path, where the state and the disturbance were checked once at the entry
+        point and the inputs are their own; the prediction is checked finite either way.
 
     Returns
     -------
@@ -179,11 +183,15 @@ def linearize_rollout(model: DiscreteModel, x0, u, d=None) -> Linearization:
         (body rates of thousands of rad/s) diverges within the horizon. Raised here, before
         anything downstream (the terminal weight's equilibrium, the solver) meets a NaN.
     """
-    _check_model(model)
-    x0 = as_array("x0", x0, (model.nx,))
-    u = _input_sequence(u, model)
+    if check_inputs:
+        _check_model(model)
+        x0 = as_array("x0", x0, (model.nx,))
+        u = _input_sequence(u, model)
     n = u.shape[0]
-    d = np.zeros((n, model.nd)) if d is None else as_array("d", d, (n, model.nd))
+    if d is None:
+        d = np.zeros((n, model.nd))
+    elif check_inputs:
+        d = as_array("d", d, (n, model.nd))
     x, A, Bu, Bd = model.rollout_jacobians(x0, u, d)
     check_finite_prediction(x, n, A, Bu, Bd)
     return Linearization(x=x, u=u, d=d, A=A, B_u=Bu, B_d=Bd, residual=np.zeros((n, model.nx)))

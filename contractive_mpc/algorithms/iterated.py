@@ -36,7 +36,6 @@ import time
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..linearization import linearize_rollout
 from ..threads import single_blas_thread
 from ..validation import as_array, choice, positive_float, positive_int
 from .plain import PlainNMPC
@@ -96,14 +95,14 @@ def _iterate(controller, x, x_ref, u_ref, d, *, max_iterations, tolerance, u_ini
     x, x_ref, u_ref, d = controller._check_step_inputs(x, x_ref, u_ref, d)
     u0 = (controller.warm_start(u_ref) if u_init is None
           else as_array("u_init", u_init, (controller.horizon, controller.model.nu)))
-    lin = linearize_rollout(controller.model, x, u0, d)  # Step 1-3 at q = 0
+    lin = controller._linearize(x, u0, d)  # Step 1-3 at q = 0
     instant = controller._instant_bounds(lin, x_ref, u_ref)  # J0(k), J0^Delta(k) of u^0
     pass_bounds = instant
     accepted, accepted_lin, status, accepted_status = None, lin, "not solved", None
     costs, steps, paths = [], [], []
     for q in range(max_iterations):
         if q > 0:  # Step 6 "else": u^q = u^{*,q-1}, back to Step 2
-            lin = linearize_rollout(controller.model, x, accepted["u"], d)
+            lin = controller._linearize(x, accepted["u"], d)
             if bounds == "previous_pass":  # (41)-(42): bounded by the previous pass's cost
                 pass_bounds = controller._instant_bounds(lin, x_ref, u_ref)
         status, out = controller._solve_linearized(lin, x_ref, u_ref, pass_bounds)  # Step 4-5

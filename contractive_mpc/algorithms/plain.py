@@ -40,7 +40,6 @@ from ..discretization import DiscreteModel
 from ..errors import (
     ConstraintError,
     InvalidInputError,
-    NonFinitePredictionError,
     ProblemCompiledError,
     ProblemTooLargeError,
 )
@@ -209,6 +208,8 @@ class PlainNMPC:
             self._envelope = None
         self._user_groups: dict[str, tuple[tuple, cp.Expression | None]] = {}
         self._previous: np.ndarray | None = None
+        self._terminal_for: Linearization | None = None  # the linearization P was last looked up for
+        self._last_path = "qp"
         self._solved = False
         self._declare()
         self._assemble()
@@ -373,6 +374,8 @@ class PlainNMPC:
         self._backend_name = "direct" if hasattr(full, "compiled") else "cvxpy"
         self._inequality_labels = tuple(label for label, group in self._groups.items()
                                         if all(isinstance(c, cp.constraints.Inequality) for c in group))
+        self._linear_inequality_labels = tuple(label for label in self._inequality_labels
+                                               if label not in cone_labels)
 
     def add_constraint(self, label: str, rule: Callable[[Prediction], object], *, soft: float | None = None):
         """Add a labelled group of constraints on the predicted trajectory.
@@ -436,6 +439,7 @@ class PlainNMPC:
         A reset controller gives bit-identical results to a freshly built one.
         """
         self._previous = None
+        self._terminal_for = None
         self.P, self._L_P = self._P0
         assign(self.L_P, self._L_P)
         self._backend_impl.reset()
@@ -483,12 +487,12 @@ class PlainNMPC:
             u0[-1] = 0.0
         return u0
 
+    def _linearize(self, x: np.ndarray, u: np.ndarray, d: np.ndarray) -> Linearization:
+        """The LTV model along the nonlinear prediction from ``x`` under ``u`` (checked finite there)."""
+        return linearize_rollout(self.model, x, u, d, check_inputs=False)
+
     def _set_linearization(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> None:
         N, nx = self.horizon, self.model.nx
-        if not (np.all(np.isfinite(lin.x)) and np.all(np.isfinite(lin.A)) and np.all(np.isfinite(lin.B_u))):
-            raise NonFinitePredictionError(
-                "the nonlinear prediction from x_k under the warm start u^0 (16) is not finite: the model "
-                f"diverges within the horizon (N = {N}); the state or the inputs are outside the model's range")
         self._update_terminal(lin)
         assign(self.A_stack, lin.A.reshape(N * nx, nx))
         assign(self.B_stack, lin.B_u.reshape(N * nx, -1))
@@ -504,7 +508,10 @@ class PlainNMPC:
         assign(self.u_ref, u_ref)
 
     def _update_terminal(self, lin: Linearization) -> None:
-        """Sec. 5.1: ``P`` is recomputed at each sampling instant (here: looked up)."""
+        """Sec. 5.1: ``P`` is recomputed at each sampling instant (here: looked up, once per linearization)."""
+        if self._terminal_for is lin:
+            return
+        self._terminal_for = lin
         P, L_P = self._terminal_weight(lin.x[-1])
         if P is not self.P:
             self.P, self._L_P = P, L_P
@@ -547,7 +554,9 @@ class PlainNMPC:
     def active_constraints(self) -> tuple[str, ...]:
         """Labels of the inequality groups whose multiplier is positive at the last solve."""
         out = []
-        for label in self._inequality_labels:
+        # A solve settled by the QP-first screening has the cones' multipliers at 0 exactly.
+        labels = self._linear_inequality_labels if self._last_path == "qp" else self._inequality_labels
+        for label in labels:
             dual = self.dual(label)
             if dual is not None and float(np.max(dual)) > ACTIVE_DUAL_TOL:
                 out.append(label)
@@ -568,6 +577,7 @@ class PlainNMPC:
         """
         outcome = self._backend_impl.solve()
         self._solved = True
+        self._last_path = outcome.path
         return outcome
 
     def _solve_linearized(self, lin, x_ref, u_ref, bounds) -> tuple[str, dict]:
@@ -641,7 +651,7 @@ class PlainNMPC:
         x, x_ref, u_ref, d = self._check_step_inputs(x, x_ref, u_ref, d)
         with single_blas_thread():  # the step's small dense products gain nothing from BLAS threads
             u0 = self.warm_start(u_ref)
-            lin = linearize_rollout(self.model, x, u0, d)  # Step 1-2
+            lin = self._linearize(x, u0, d)  # Step 1-2
             bounds = self._instant_bounds(lin, x_ref, u_ref)
             status, out = self._solve_linearized(lin, x_ref, u_ref, bounds)  # Step 3
             result = self._result(status, out, lin, bounds, start, x=x, d=d, paths=(out["path"],))

@@ -261,6 +261,6 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     def _finish(self, out, lin, x, d) -> dict:
         # The applied sequence's own prediction; at a fallback u = u^0 it is ``lin`` itself.
-        applied = lin if out["u"] is lin.u else linearize_rollout(self.model, x, out["u"], d)
+        applied = lin if out["u"] is lin.u else self._linearize(x, out["u"], d)
         lower, upper = self._tube_around(applied)
         return {**super()._finish(out, lin, x, d), "tube_lower": lower, "tube_upper": upper}
