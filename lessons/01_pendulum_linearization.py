@@ -205,9 +205,13 @@ else:
 #
 # Problem (14) minimizes it over $u \in \mathcal U$ subject to the LTV model (9). `PlainNMPC` builds it
 # once in cvxpy with `Parameter`s. Its decision variables are the deviations `dx`, `du` from the
-# *linearization trajectory*: the nonlinear prediction from $x_k$ under the warm start $u^0$ of (16)
-# (at the first instant, the reference input). The cost is measured from the *reference*
-# (`docs/design.md`, decision 1). We take $N = 10$ (1 s),
+# *linearization trajectory*: the nonlinear prediction from $x_k$ under the warm start
+# $\mathbf u^0_k = [u^*_{k|k-1}, \dots, u^*_{k+N-2|k-1}, 0]$ of (16): the previous solution shifted by one
+# move, and a last move $0$, which the package reads literally (`warm_start="paper"`, the default: zero
+# torque here, rotor speeds 0 for the quadcopter; `warm_start="hover"` reads it as the reference input,
+# `docs/design.md`, decision 7, and lesson 5 compares the two). At the first instant there is no previous
+# solution and the reference input takes its place, the last move still 0. The cost is measured from the
+# *reference* (`docs/design.md`, decision 1). We take $N = 10$ (1 s),
 # $Q = \mathrm{diag}(10, 1)$, $R = 0.1$; the terminal weight $P$ is the package's default (lesson 2
 # explains it). Start hanging at rest and ask for $\theta^{\mathrm{ref}} = 0.5$ rad, held by
 # $u^{\mathrm{ref}} = \tau^*$.
@@ -221,13 +225,30 @@ x0 = np.zeros(2)                                  # hanging, at rest
 x_ref = np.tile([theta_star, 0.0], (N + 1, 1))    # (N + 1, nx), time-major
 u_ref = np.full((N, 1), tau_star)                 # (N, nu)
 d_hat = np.zeros((N, 1))                          # disturbance estimate over the horizon
+u0 = ctrl.warm_start(u_ref)                       # (16) at the first instant: u_ref, last move 0
 res = ctrl.solve(x0, x_ref, u_ref, d_hat)
+print("warm start u^0 =", u0[:, 0].round(3), "N m")
 print("status:", res.status, "| J =", round(res.J, 4), "| J0 (cost of the warm start) =", round(res.J0, 4))
 print("u* =", res.u[:, 0], "N m")
-print("active:", res.active)
+print("active:", res.active, "| solver:", ctrl.solver)
 
 # %% [markdown]
-# The constraints are grouped by the paper's equation numbers and can be printed as cvxpy sees them.
+# ### The problem as the paper writes it
+#
+# `ctrl.describe()` prints the problem the controller solves, one constraint group per line with its
+# equation number, and what each symbol of the code stands for. In a notebook the controller itself
+# displays the same as a table with the equations typeset (`display(ctrl)`, or `ctrl` as the last line
+# of a cell). The problem (14) has no cone constraint, so it is a quadratic program: the default
+# `solver="auto"` picks DAQP, a dense active-set QP solver.
+
+# %%
+from IPython.display import display
+
+print(ctrl.describe())
+display(ctrl)
+
+# %% [markdown]
+# The same groups are `ctrl.constraints`, keyed by those labels, and can be printed as cvxpy sees them.
 # `A` and `B_u` are one stacked `Parameter` each; `A[0:2, 0:2]` is $A_{k|k}$, `c` the affine residual of
 # the linearization (zero along a rollout).
 
@@ -241,21 +262,22 @@ for con in ctrl.constraints["U"]:
     print(con)
 print("\nA_{k|k} =\n", ctrl.A[0].value, "\nB_{k|k} =", ctrl.B[0].value.ravel())
 
-# At the first instant the warm start is u_ref, so the model is the linearization along its rollout.
-lin0 = cm.linearize_rollout(model, x0, u_ref, d_hat)
-assert np.allclose(ctrl.A[0].value, lin0.A[0]) and np.allclose(ctrl.B[0].value, lin0.B_u[0])
+# The model is the linearization along the rollout of the warm start u0 (u_ref with a last move 0).
+lin0 = cm.linearize_rollout(model, x0, u0, d_hat)
+assert np.allclose(ctrl.A_stack.value, lin0.A.reshape(-1, 2)) and np.allclose(ctrl.B_stack.value, lin0.B_u.reshape(-1, 1))
 
 # %% [markdown]
 # The objective is (12) written as sums of squares of factored weights ($L^T L = Q$, ...; cvxpy prints
 # $\|v\|^2$ as `quad_over_lin(v, 1)`). Its value at the solution is `res.J`, and
 # `trajectory_cost` evaluates (12) on any trajectory: on the LTV prediction of $u^*$ it gives $J$, on
-# the rollout of the warm start it gives $J_0$.
+# the rollout of the warm start `u0` it gives $J_0$ (its last move, zero torque instead of $\tau^*$, is
+# part of that cost).
 
 # %%
 print(ctrl.problem.objective)
 print("P =\n", ctrl.P)
 J_check = cm.trajectory_cost(res.x, res.u, x_ref, u_ref, Q, R, ctrl.P)
-J0_check = cm.trajectory_cost(lin0.x, u_ref, x_ref, u_ref, Q, R, ctrl.P)
+J0_check = cm.trajectory_cost(lin0.x, u0, x_ref, u_ref, Q, R, ctrl.P)
 print(f"J: solver {res.J:.6f}, (12) on the LTV prediction {J_check:.6f}")
 print(f"J0: reported {res.J0:.6f}, (12) on the warm-start rollout {J0_check:.6f}")
 
@@ -263,6 +285,7 @@ x_true = model.rollout(x0, res.u, d_hat)          # what F does with u*
 print("LTV prediction of theta over the horizon:", res.x[:, 0])
 print("nonlinear rollout of theta:              ", x_true[:, 0])
 print(f"linearization error: {np.abs(x_true - res.x).max():.3e}")
+assert np.isclose(J_check, res.J, rtol=1e-6) and np.isclose(J0_check, res.J0, rtol=1e-9)
 
 # %% [markdown]
 # ### Dual values

@@ -273,14 +273,19 @@ assert np.abs(np.linalg.eigvals(A)).max() >= 1 - 1e-9 > np.abs(np.linalg.eigvals
 # 1. From the diagonal of $A$, which states carry the eigenvalues that are exactly 1 and which carry
 #    $1 - 3\cdot 10^{-5}$? Which physical terms of (45) would have to be larger for (13) to be solvable?
 # 2. With $\varepsilon = 10^{-6}$ the Riccati equation has a solution and its slowest closed-loop mode is the
-#    yaw, yet in the closed loop the *east* position departs first, when the forward motion starts at
-#    $t = 10$ s. Plot the roll, the yaw and the rotor speeds of that run and propose an explanation.
+#    yaw, yet in the closed loop the *east* position departs before the yaw: 0.5 m off at $t \approx 8$ s, the yaw
+#    0.3 rad off only at $t \approx 11$ s (the altitude error of about 1 m is there for every $\varepsilon$:
+#    lesson 5 explains it). Plot the roll, the yaw and the rotor speeds of that run and propose an
+#    explanation.
 #    (The N = 3 controller is not the LQR: it is re-linearized along the flight, and $P$ was computed at hover.)
-# 3. On this wind seed $\varepsilon = 1$ flies as well as $\varepsilon = 10$, yet over ten seeds it loses four
-#    to six flights in ten (lateral divergence; `cost.DARE_REGULARIZATION` gives the numbers) while
-#    $\varepsilon \ge 3$ loses none. Repeat the closed loop above for `climb_forward_land(seed)` with a few
-#    seeds and both values. What does a larger $\varepsilon$ change in $P$, and why does that damp the
-#    lateral mode that the weights (23) leave unweighted ($v$, $\phi$)?
+# 3. Under the paper's reading of the warm start (16), the package's default, plain NMPC at $N = 3$ with
+#    $\varepsilon = 1$ or $\varepsilon = 3$ lost all ten flights of `climb_forward_land(seed)`, seeds 0-9, when we
+#    measured it (lateral divergence, then a prediction that leaves the model's range), and with
+#    $\varepsilon = 10$ none; under the hover reading (`warm_start="hover"`) $\varepsilon = 1$ lost six and
+#    $\varepsilon = 3$ none (the sweep behind `cost.DARE_REGULARIZATION`). Repeat the closed loop above for a
+#    few seeds, both values and both readings. What does a larger $\varepsilon$ change in $P$, why does that
+#    damp the lateral mode that the weights (23) leave unweighted ($v$, $\phi$), and why would a warm start
+#    whose last move has no thrust (lesson 5) need more of it?
 # 4. The paper reports that $P$ was computed from (13) at every sampling instant. Propose what its
 #    authors may have done in practice (for example around a non-hover trajectory, or with a
 #    different $A$), and test one proposal with `terminal_weight`.

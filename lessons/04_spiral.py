@@ -25,12 +25,15 @@
 #   R = \mathrm{diag}(0.1, 0.1, 0.1, 0.1). \tag{24}$$
 #
 # The paper gives the shape of the maneuver only. The package's choices (radius, rates, the hover
-# before the spiral, the wind) are in `scenario.values`, and one departure from (24) is documented
+# before the spiral) are in `scenario.values`, and one departure from (24) is documented
 # in `spiral_descent`: $Q_{\psi\psi} = 10$ instead of 0, because a cost that does not see $\psi$ does
 # not control the yaw. The yaw reference points the body $x$-axis at the centre,
 # $\psi^{\mathrm{ref}} = \operatorname{atan2}(e_c - e, n_c - n)$, and the reference body velocities are
-# the path velocity rotated by $-\psi$. The package's Figs. 3 and 4 (`contractive_mpc.figures.fig3_spiral_data`,
-# `fig4_spiral_data`) come from the same run.
+# the path velocity rotated by $-\psi$. Sec. 5.2 and Fig. 4 mention no wind, so the spiral is flown in
+# calm air (`docs/design.md`, decision 8), by the robust controller still designed for $|d| \le 1$ N;
+# `scenarios.spiral_descent_gusts` is the same maneuver in the gusts of Sec. 5.1 (question 4). The
+# package's Figs. 3 and 4 (`contractive_mpc.figures.fig3_spiral_data`, `fig4_spiral_data`) come from the
+# same run.
 
 # %%
 import warnings
@@ -75,7 +78,7 @@ for key, value in result.summary().items():
 #
 # The axes are a map (east to the right, north up the page, altitude up), the arrows the body
 # $x$-axis every 4 s. Grey: after touchdown. The plant has no ground contact, so after touchdown the
-# controller keeps "hovering" at $h \approx 0$ and the wind can still push the vehicle sideways.
+# controller keeps "hovering" at $h \approx 0$, and in calm air nothing pushes it away.
 
 # %%
 touchdown = int(round(scenario.values["touchdown_time"][0] / scenario.Ts))
@@ -180,6 +183,13 @@ print("RMS error before touchdown, (n, e, h) =", rms_axes.round(3), "m")
 u = result.u
 print("mean |Omega_0 - Omega_2| =", np.mean(np.abs(u[:, 0] - u[:, 2])).round(3),
       "rad/s;  mean |Omega_0 - Omega_1| =", np.mean(np.abs(u[:, 0] - u[:, 1])).round(3), "rad/s")
+settled = (result.t >= t_start + 2.0) & (result.t < scenario.values["touchdown_time"][0])   # on the spiral, 2 s in
+if settled.any():
+    print(f"on the spiral: std of each rotor speed {u[settled].std(axis=0).round(3)} rad/s "
+          f"(hover {model.model.hover_speed:.1f} rad/s); median J = {np.median(result.J[settled]):.3g}")
+landed = result.t >= scenario.values["touchdown_time"][0] + 5.0                            # 5 s after touchdown
+if landed.any():
+    print(f"on the ground: J from {result.J[landed].max():.2g} down to {result.J[-1]:.2g}")
 
 # %% [markdown]
 # ### Your turn: the rotor speeds that hold the yaw rate
@@ -241,6 +251,10 @@ if on_spiral.any():
     assert np.abs(heading_error[on_spiral]).max() < 0.2
 if result.n_steps > touchdown:
     assert abs(result.x[touchdown, 2]) <= 0.05, "on the ground at touchdown"
+if settled.any():
+    assert u[settled].std(axis=0).max() < 0.5           # Sec. 5.2: the inputs stay nearly constant while spiralling
+if landed.any():
+    assert result.J[landed].max() < 0.1 and result.J[-1] < 1e-4      # ... and J tends to zero on the ground
 
 # %% [markdown]
 # ## Questions
@@ -254,3 +268,5 @@ if result.n_steps > touchdown:
 #    than that of $n$. Find the reason in (24). The heading error and the error to the bearing of the
 #    centre differ for the same reason: when can the vehicle have $\psi = \psi^{\mathrm{ref}}$ and still
 #    not look at the centre? Which weights would you choose for this maneuver?
+# 4. Fly `spiral_descent_gusts(seed=0)`, the spiral in the 1 N gusts of Sec. 5.1. Which of the paper's
+#    observations about Fig. 4 (constant inputs, $\mathcal J \to 0$ on the ground) survive the wind?

@@ -103,7 +103,7 @@ for case, (x, x_ref, u_ref, d, u_init) in cases.items():
         results[case, ctrl.name] = res
         steps = np.array(res.iteration_steps)
         print(f"{case:<24} {ctrl.name:>8}: {res.iterations:2d} iterations, status {res.status}, "
-              f"J0 = {res.J0:.4f}, active {res.active}")
+              f"J0 = {res.J0:.4f}, bound of the accepted pass J_bound = {res.J_bound:.4f}, active {res.active}")
         print(f"{'':>10} ||du||_inf     {fmt(steps)}")
         print(f"{'':>10} ratio          {fmt(steps[1:] / steps[:-1])}")
         print(f"{'':>10} J^q - J^(q-1)  {fmt(np.diff(res.iteration_costs))}")
@@ -119,8 +119,11 @@ with plotting.style():
             kw["label"] = {"plain": "PlainNMPC (14)", "iterated": "IteratedRobustNMPC (22)"}[name]
             axes[0, col].semilogy(q, res.iteration_steps, **kw)
             axes[1, col].plot(q, res.iteration_costs, **kw)
-        axes[1, col].axhline(results[case, "plain"].J0, color="0.2", linestyle=(0, (4, 2)), linewidth=1.2,
-                             label=r"$\mathcal{J}_0(k)$")
+        J0_case = results[case, "plain"].J0
+        if J0_case < 1.5 * max(max(results[case, name].iteration_costs) for name in ("plain", "iterated")):
+            axes[1, col].axhline(J0_case, color="0.2", linestyle=(0, (4, 2)), linewidth=1.2, label=r"$\mathcal{J}_0(k)$")
+        else:   # the paper's warm start: J0 far above the costs (lesson 5), off the scale
+            axes[1, col].set_title(rf"$\mathcal{{J}}_0(k)$ = {J0_case:.3g}, off the scale", fontsize=10)
         axes[0, col].set_title(case, fontsize=12)
         axes[1, col].set_xlabel("inner iteration $q$")
     axes[0, 0].set_ylabel(r"$\|\mathbf{u}^{*,q} - \mathbf{u}^{*,q-1}\|_\infty$ [rad/s]")
@@ -173,15 +176,19 @@ else:
 # Where the two curves coincide (one hides the other), no contractive constraint is active and (22)
 # has the same solution as (14) at every iteration.
 #
-# **Which $\mathcal J_0$ bounds iteration $q$.** The right-hand sides of (15) and (21) are
-# $\mathcal J_0(k)$ and $\mathcal J^\Delta_0(k)$, computed once per instant from the warm start
-# $\mathbf u^0_k$ and kept fixed over the iterations: Algorithm 2 never recomputes them
-# (`contractive_mpc/algorithms/iterated.py`). So every accepted iterate satisfies
-# $\mathcal J^{*,q}(k) \le \mathcal J_0(k)$, each measured on its own linearization. Because iteration
-# $q \ge 1$ is linearized along $\mathbf u^{*,q-1}$ and not along $\mathbf u^0$, $\tilde{\mathbf u} = 0$ no
-# longer costs $\mathcal J_0(k)$: (15) and (21) can be active there, or infeasible; an infeasible or
-# failed iteration stops the loop and the last accepted iterate is applied, since the loop "can be
-# stopped at any time" (Sec. 4).
+# **Which $\mathcal J_0$ bounds iteration $q$.** Algorithm 2 does not say, and the package offers both
+# readings (`IteratedRobustNMPC(bounds=...)`, `iterate(..., bounds=...)`, `docs/design.md`, decision 10).
+# The default, `bounds="previous_pass"`, bounds pass $q \ge 1$ by the costs of the previous pass's sequence
+# $\mathbf u^{*,q-1}$ on its own new linearization, as the proof of Theorem 3 does ((41)-(42)); then
+# $\tilde{\mathbf u} = 0$ attains the bounds at every pass, no later pass can be infeasible, and each pass
+# improves on the previous pass's sequence. `bounds="instant"` keeps $\mathcal J_0(k)$ and
+# $\mathcal J^\Delta_0(k)$ of the warm start for the whole instant; since pass $q \ge 1$ is linearized
+# along $\mathbf u^{*,q-1}$ and not along $\mathbf u^0$, $\tilde{\mathbf u} = 0$ no longer costs
+# $\mathcal J_0(k)$, and (15) and (21) can be active there, or infeasible; an infeasible or failed pass
+# stops the loop and the last accepted iterate is applied, since the loop "can be stopped at any time"
+# (Sec. 4). `SolveResult.J_bound` and `J_delta_bound` are the bounds of the accepted pass, `J0` and
+# `J0_delta` those of the instant. The costs plotted above are each measured on its own linearization
+# and stay below $\mathcal J_0(k)$ here under either reading.
 #
 # **Rate.** The plain iteration is successive linearization of the nonlinear program (5): at a fixed
 # point $\tilde{\mathbf u} = 0$ and the LTV model is exact along the trajectory, which makes it a KKT
@@ -199,6 +206,7 @@ for (case, name), res in results.items():
     costs, steps = np.array(res.iteration_costs), np.array(res.iteration_steps)
     assert res.status in ("optimal", "optimal_inaccurate") and not res.fallback, (case, name)
     assert np.all(costs <= res.J0 * (1 + 1e-6) + 1e-8), (case, name)      # the bound of the instant
+    assert res.J <= res.J_bound * (1 + 1e-6) + 1e-8, (case, name)         # ... and of the accepted pass
     if name == "plain":                                                   # successive linearization converges
         assert steps[-1] < 1e-2 * steps[0], (case, steps)
 
@@ -212,6 +220,6 @@ for (case, name), res in results.items():
 # 2. At state (c) the robust iteration behaves differently from the plain one. Using the printed
 #    `J^q - J^(q-1)` and `active`, explain why, with the paragraph on which $\mathcal J_0$ bounds
 #    iteration $q$.
-# 3. Propose a variant of Algorithm 2 for which (42) does hold, for example by re-evaluating the
-#    bounds at every iteration. What would it cost, and what would it lose of the guarantee of
-#    Theorem 2?
+# 3. Run the three states again with `bounds="instant"`. Which passes become infeasible or have (15)
+#    active, and why at those states? The default re-evaluates the bounds at every pass: what does that
+#    cost, and what does it keep of the guarantee of Theorem 2?
