@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 5: iterated robust NMPC against plain NMPC (Sec. 5.3, Fig. 5)
+# # Lesson 5: iterated robust NMPC against plain NMPC (Sec. 5.3, Fig. 5), and the warm start (16)
 #
 # Sec. 5.3 compares the iterated robust NMPC with "classical" NMPC on the maneuver of Sec. 5.1 and
 # reports: with the same $N$ and without the contractive constraints the position errors grow; to
@@ -24,18 +24,25 @@
 # Here the classical controller is the package's plain NMPC, problem (14) with Algorithm 1: the same
 # successive linearization (exact Jacobians along the nonlinear prediction of the warm start), one
 # convex problem per instant, no contractive constraints and no inner iterations. Every run flies
-# the same seed-0 wind. (The package's Fig. 5, `contractive_mpc.figures.fig5_comparison_data`, picks
-# the plain horizon that matches the iterated controller's error; here we look at a few.)
+# the same seed-0 wind. The comparison is one library call, `contractive_mpc.compare.compare`: it
+# builds the controllers, flies every case on identical winds, and returns a `Comparison` with the
+# table, a figure and the runs themselves.
+#
+# The second half of the lesson takes apart *why* plain NMPC loses here: the last move of the warm
+# start (16), $\mathbf u^0_k = [u^*_{k|k-1}, \dots, u^*_{k+N-2|k-1}, 0]$, read literally (rotor speeds 0,
+# `warm_start="paper"`, the package's default) or as hover (`warm_start="hover"`), `docs/design.md`,
+# decision 7.
 
 # %%
 import warnings
 
 import matplotlib.pyplot as plt
 import numpy as np
+from IPython.display import display
 
 import contractive_mpc as cm
 from contractive_mpc import plotting, settings
-from contractive_mpc.simulation import simulate
+from contractive_mpc.compare import Comparison, compare
 
 np.set_printoptions(precision=4, suppress=True, linewidth=110)
 # cvxpy warns "Solution may be inaccurate" when Clarabel stops at reduced accuracy. The package then
@@ -50,113 +57,180 @@ from contractive_mpc.scenarios import climb_forward_land
 
 scenario = climb_forward_land(seed=0)
 model = cm.DiscreteModel(cm.Quadcopter())
-n_steps = settings.steps(scenario.n_steps, 80)
-
-configs = [("iterated", 3), ("plain", 3), ("plain", 5), ("plain", 10)]
-runs = {}
-for name, N in configs:
-    extra = {"wind_bound": scenario.wind_bound} if name == "iterated" else {}
-    ctrl = cm.ALGORITHMS[name](model, scenario.Q, scenario.R, horizon=N, **extra)
-    runs[name, N] = simulate(ctrl, scenario, n_steps=n_steps)
-    print(f"{name:>8} N = {N:2d}: {runs[name, N].n_steps} steps, error: {runs[name, N].error or 'none'}")
-
+Q, R, b = scenario.Q, scenario.R, scenario.wind_bound
+n_steps = settings.steps(scenario.n_steps, 80)      # 40 s, or 8 s in fast mode
 
 # %% [markdown]
-# ## Fig. 5: position errors
+# ## Fig. 5: one call
 #
-# The Euclidean error $\|p(k) - p^{\mathrm{ref}}(k)\|$ of each run, and its RMS value per axis.
+# `compare` takes the algorithms by name (built from the scenario's $Q$, $R$ and wind bound), as
+# factories `f(model, scenario, horizon)`, or as controller instances, which fly at their own horizon.
+# Plain NMPC by name at $N = 3, 5, 10$, the iterated robust NMPC as an instance at $N = 3$:
 
 # %%
-def style(name, N):
-    if name == "iterated":
-        return plotting.algorithm_style("iterated", label=f"iterated robust NMPC, N = {N}", linewidth=2.4)
-    if N == 3:
-        return plotting.algorithm_style("plain", label="plain NMPC (14), N = 3")
-    return plotting.horizon_style(N, label=f"plain NMPC (14), N = {N}")
+fig5 = compare({"iterated": cm.IteratedRobustNMPC(model, Q, R, horizon=3, wind_bound=b), "plain": "plain"},
+               horizons=(3, 5, 10), n_steps=n_steps)
+print(fig5.format_table(title="Sec. 5.1, seed 0, warm start (16) read literally"))
 
-with plotting.style():
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for (name, N), r in runs.items():
-        plotting.plot_position_errors(ax, r, **style(name, N))
-    ax.legend(loc="upper left", fontsize=9)
-    ax.set_title("Fig. 5: position error, Sec. 5.1 maneuver")
-    plt.show()
+# %% [markdown]
+# "success" is the package's landing criterion, judged at the touchdown time (on the ground within
+# 5 cm, within 0.5 m of the pad); a shortened run cannot be judged ("n/a"). `Comparison.plot()` returns a
+# matplotlib figure: accuracy against computation on the left, the position error of each run against
+# time on the right (the Fig. 5 of the paper).
 
-print(f"{'controller':<22} {'RMS n':>6} {'RMS e':>6} {'RMS h':>6} {'RMS |p|':>8} {'max |p|':>8}")
-rms_total = {}
+# %%
+display(fig5.plot(caption="Sec. 5.1 maneuver, seed-0 wind, warm start (16) read literally"))
+
+# %% [markdown]
+# The runs are in the comparison: `fig5.run(label, N=...)` is the `SimulationResult` of one case, with
+# every logged state, input, cost and step time. The RMS error per axis, and the computation:
+# `result.solve_time[k]` is the wall time of control step $k$ (linearization, solves, bookkeeping),
+# measured inside the controller; step 0 also compiles the problem and is left out.
+
+# %%
+configs = [("iterated", 3), ("plain", 3), ("plain", 5), ("plain", 10)]
+runs = {(name, N): fig5.run(name, N=N) for name, N in configs}
+print(f"{'controller':<16} {'RMS n':>6} {'RMS e':>6} {'RMS h':>6} {'RMS |p|':>8} {'median':>9} {'p95':>9} "
+      f"{'solves':>7} {'per solve':>9}")
+rms_total, median = {}, {}
 for (name, N), r in runs.items():
     rms = np.sqrt(np.mean((r.x[:-1, :3] - r.x_ref[:, :3]) ** 2, axis=0))
-    s = r.summary()
-    rms_total[name, N] = s["rms_position_error"]
-    print(f"{name + ', N = ' + str(N):<22} {rms[0]:6.3f} {rms[1]:6.3f} {rms[2]:6.3f} "
-          f"{s['rms_position_error']:8.3f} {s['max_position_error']:8.3f}")
+    times = 1e3 * r.solve_time[1:]
+    rms_total[name, N], median[name, N] = r.summary()["rms_position_error"], np.median(times)
+    per_solve = 1e3 * np.median(r.solve_time[1:] / r.iterations[1:])
+    print(f"{name + ', N = ' + str(N):<16} {rms[0]:6.3f} {rms[1]:6.3f} {rms[2]:6.3f} {rms_total[name, N]:8.3f} "
+          f"{median[name, N]:7.2f}ms {np.percentile(times, 95):7.2f}ms {r.iterations.mean():7.2f} {per_solve:7.2f}ms")
 ratio = rms_total["plain", 3] / rms_total["iterated", 3]
 print(f"\nRMS error of plain N = 3 / iterated robust N = 3: {ratio:.2f}")
 
 # %% [markdown]
-# ## Computation per step
+# ## Reading the numbers
 #
-# `result.solve_time[k]` is the wall time of the whole control step $k$ (linearization, solves,
-# bookkeeping), measured inside the controller. The first step also builds cvxpy's compiled problem
-# data, so it is left out of the statistics.
+# The paper's picture: at the same $N = 3$ plain NMPC tracks about four times worse than the iterated
+# robust NMPC, almost all of it in altitude (the axis of the thrust, see below); a longer horizon helps
+# it, and even $N = 10$ does not reach the iterated controller at $N = 3$. The iterated controller pays
+# with its passes: three solves per instant, each a little dearer than a plain solve at the same $N$ (its
+# cone programs are mostly settled by the QP-first screening, lesson 9, but each pass also computes the
+# tube). Here it costs about as much per step as plain NMPC at $N = 10$; the times depend on the machine
+# and its load, so compare ratios within one run.
+#
+# But *why* is plain NMPC at $N = 3$ so much worse? It has the same model, the same cost and the same
+# terminal weight. The difference is the last move of the warm start.
+#
+# ## The warm start (16) and the thrust column of $B_u$
+#
+# The paper writes the last move of $\mathbf u^0_k$ as $0$. Read literally, it is rotor speeds $0$. The
+# thrust enters (45) as $-\frac{b}{m}\sum_i \Omega_i^2$ and the torques as differences of $\Omega_i^2$,
+# so every column of $B_u = \partial F/\partial u$ carries a factor $2 b\,\Omega_i$: it vanishes at
+# $\Omega = 0$. Linearized along $\mathbf u^0_k$, the last stage of the LTV model (9) has
+# $B_{u,k+N-1|k} = 0$ (up to the gyroscopic term $J_r\,q\,\Omega$, which is tiny): the decision
+# $\tilde u_{k+N-1}$ cannot move the predicted states. Its optimum is pulled to hover by $R$ alone, and
+# the predicted $x_{k+N|k}$ is a state that has fallen without thrust for one step. Linearizing along
+# a sequence whose last move is hover (Algorithm 2's second pass does exactly this) gives the last move
+# its thrust back. `linearize_rollout` along both warm starts, at a state of the flight:
 
 # %%
-print(f"{'controller':<22} {'median':>8} {'p95':>8} {'max':>8} {'iterations':>10} {'per solve':>10}")
-median = {}
-for (name, N), r in runs.items():
-    times = 1e3 * r.solve_time[1:]
-    per_solve = 1e3 * np.median(r.solve_time[1:] / r.iterations[1:])
-    median[name, N] = np.median(times)
-    print(f"{name + ', N = ' + str(N):<22} {np.median(times):6.2f}ms {np.percentile(times, 95):6.2f}ms "
-          f"{times.max():6.1f}ms {r.iterations.mean():10.2f} {per_solve:8.2f}ms")
+k = min(60, n_steps - 1)                               # t = 6 s: climbing
+x_k = runs["plain", 3].x[k]
+x_ref_k, u_ref_k = scenario.reference(scenario.Ts * (k + np.arange(4)))
+u_ref_k, d_k = u_ref_k[:3], np.tile(scenario.wind[k - 1], (3, 1))
+names = model.model.state_names
+lins = {}
+for reading in ("paper", "hover"):
+    u0 = cm.PlainNMPC(model, Q, R, horizon=3, warm_start=reading).warm_start(u_ref_k)   # a first instant's (16)
+    lins[reading] = lin = cm.linearize_rollout(model, x_k, u0, d_k)
+    print(f"warm start {reading!r}: last move u0[N-1] = {u0[-1].round(1)} rad/s")
+    for i in range(3):
+        print(f"   B_u[{i}], row w (thrust): {' '.join(f'{v:9.2e}' for v in lin.B_u[i][names.index('w')])}"
+              f"   max |B_u[{i}]| over all rows {np.abs(lin.B_u[i]).max():.1e}")
+    print(f"   predicted vertical speed w at stage N: {lin.x[-1, names.index('w')]:.3f} m/s (w points down)")
+
+# %% [markdown]
+# Under the paper's reading the thrust row of $B_u$ for the last stage is zero up to the gyroscopic
+# coupling, a thousandth of its value under hover (the torque rows too), and the predicted vehicle ends the
+# horizon falling at about $g T_s \approx 1$ m/s.
+# $\mathcal J_0$, the cost of that warm start, is then large, far above the optimal cost $\mathcal J$
+# (Fig. 2(c)); under the hover reading $\mathcal J_0$ sits just above $\mathcal J$.
+#
+# ### Both readings side by side
+#
+# The same comparison with both controllers built with `warm_start="hover"`, as instances; the runs
+# under the paper's reading are those above, joined into one `Comparison` (its constructor takes rows and
+# runs).
+
+# %%
+hover = compare({"iterated, hover": cm.IteratedRobustNMPC(model, Q, R, horizon=3, wind_bound=b, warm_start="hover"),
+                 "plain, hover": cm.PlainNMPC(model, Q, R, horizon=3, warm_start="hover")}, n_steps=n_steps)
+kept = [i for i, row in enumerate(fig5.rows) if row["N"] == 3]
+readings = Comparison([fig5.rows[i] for i in kept] + hover.rows, [fig5.runs[i] for i in kept] + hover.runs)
+print(readings.format_table(title="N = 3, both readings of (16)"))
+display(readings.plot(caption="N = 3: the warm start (16) read literally (iterated, plain) and as hover"))
+
+side = {("paper", "plain"): runs["plain", 3], ("paper", "iterated"): runs["iterated", 3],
+        ("hover", "plain"): hover.run("plain, hover"), ("hover", "iterated"): hover.run("iterated, hover")}
+print(f"{'reading':<8} {'controller':<10} {'RMS |p|':>8} {'median J0/J':>12} {'min J0/J':>9} {'passes/instant':>15}")
+summary = {}
+for (reading, name), r in side.items():
+    j0_over_j = r.J0 / r.J
+    summary[reading, name] = (r.summary()["rms_position_error"], np.median(j0_over_j), r.iterations.mean())
+    print(f"{reading:<8} {name:<10} {summary[reading, name][0]:8.3f} {summary[reading, name][1]:12.3g} "
+          f"{j0_over_j.min():9.3g} {summary[reading, name][2]:15.2f}")
 
 with plotting.style():
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    labels = [f"{name}\nN = {N}" for name, N in runs]
-    ax1.boxplot([1e3 * r.solve_time[1:] for r in runs.values()], showfliers=False)
-    ax1.set_xticks(range(1, len(labels) + 1), labels=labels)
-    ax1.set_ylabel("time per control step [ms]")
-    ax1.set_title("computation per step")
-    for (name, N), r in runs.items():
-        ax2.plot(1e3 * np.median(r.solve_time[1:]), rms_total[name, N], "o", markersize=9,
-                 color=style(name, N)["color"], label=f"{name}, N = {N}")
-    ax2.set_xlabel("median time per step [ms]")
-    ax2.set_ylabel("RMS position error [m]")
-    ax2.set_title("error against computation")
-    ax2.legend(fontsize=9)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), sharey=True)
+    for ax, reading in zip(axes, ("paper", "hover"), strict=True):
+        r = side[reading, "plain"]
+        ax.semilogy(r.t, r.J0, color="0.2", linestyle=(0, (4, 2)), linewidth=1.4, label=r"$\mathcal{J}_0(k)$, plain")
+        ax.semilogy(r.t, r.J, **plotting.algorithm_style("plain", label=r"$\mathcal{J}(k)$, plain"))
+        ax.semilogy(side[reading, "iterated"].t, side[reading, "iterated"].J,
+                    **plotting.algorithm_style("iterated", label=r"$\mathcal{J}(k)$, iterated"))
+        ax.set_title(f'warm_start="{reading}"')
+        ax.set_xlabel("time $t$ [s]")
+        ax.legend(fontsize=9, loc="upper right")
+    axes[0].set_ylabel("cost (12)")
     plt.show()
 
 # %% [markdown]
-# ## Reading the numbers
+# Under the hover reading plain NMPC at $N = 3$ tracks as well as the iterated controller, with one solve
+# per instant instead of about two or three, and $\mathcal J_0$ is within a few percent of $\mathcal J$.
+# Under the paper's reading the iterated controller is unchanged in tracking (its second pass repairs the
+# warm start) while plain NMPC loses a factor of four or more. The paper's Fig. 5 and Sec. 5.3 are
+# reproduced under its own reading, and they measure the warm start as much as the algorithm.
 #
-# The paper does not describe its classical NMPC [28] in enough detail to rebuild it, so "plain NMPC"
-# here is a strong version of it: it already linearizes along the nonlinear prediction of its
-# warm start with exact derivatives, and it uses the same stabilizing terminal weight. The ratio
-# printed under Fig. 5 is what the contractive constraints and the inner iterations add on top of
-# that on this maneuver, and the timing table is what they cost: the iterated controller solves up to
-# three second-order cone programs per step instead of one quadratic program. Whether a larger $N$
-# helps depends on the axis; compare the per-axis RMS columns with the weights of (23).
+# What a practitioner should take from it:
+#
+# - **The tail of the warm start is a design choice, and it matters as much as the horizon.** A last move
+#   without control authority (here: rotor speeds 0, where $\partial F/\partial u = 0$) silently shortens
+#   the horizon by one move and makes the predicted end state wrong. Fill the tail with something the
+#   linearization can use: the reference input, or a terminal control law $u = K x$ as in standard MPC.
+# - **Re-linearizing (Algorithm 2) is a remedy for a bad linearization point**, at two to three times the
+#   solves; with a good warm start, one pass already sits near its fixed point.
+# - **A contractive bound is only as tight as the warm start it is computed from.** $\mathcal J_0 \approx
+#   400\,\mathcal J$ bounds nothing; $\mathcal J_0 \approx 1.1\,\mathcal J$ does (and then a new constraint
+#   can make it infeasible, lesson 10).
+# - **Compare controllers under the same conventions**: an algorithm's advantage measured against a
+#   baseline with a worse warm start is partly the warm start's.
 
 # %% [markdown]
-# ## Explore: horizon, wind and terminal weight
+# ## Explore: horizon, wind, terminal weight, warm start
 #
-# The comparison above fixes three choices the paper makes or leaves open: the horizon $N = 3$, the
-# wind bound $b = 1$ N of Sec. 5.1, and the terminal weight $P$, here the DARE solution with
-# $Q + \varepsilon I$ and $\varepsilon = 10$ (`cost.DARE_REGULARIZATION`, lesson 2). `compare_at` flies both
-# controllers with other values: the wind of the same seed scaled to the bound $b$ (and the robust
-# controller told that bound), and $P$ computed at hover with the chosen $\varepsilon$ and passed as
-# `terminal=` (a fixed matrix; the yaw reference of Sec. 5.1 is 0, so hover at heading 0 is the
-# equilibrium the default would use). Runs are cached, so going back to a setting is free.
+# The comparison above fixes four choices the paper makes or leaves open: the horizon $N = 3$, the
+# wind bound $b = 1$ N of Sec. 5.1, the terminal weight $P$, here the DARE solution with
+# $Q + \varepsilon I$ and $\varepsilon = 10$ (`cost.DARE_REGULARIZATION`, lesson 2), and the reading of
+# (16). `compare_at` flies both controllers with other values, through `compare` with factories: the
+# wind of the same seed scaled to the bound $b$ (`wind_amplitudes=`, and the robust controller told that
+# bound), $P$ computed at hover with the chosen $\varepsilon$ and passed as `terminal=` (a fixed matrix; the
+# yaw reference of Sec. 5.1 is 0, so hover at heading 0 is the equilibrium the default would use), and
+# `warm_start=`. Runs are cached, so going back to a setting is free.
 #
-# Before you move the sliders, predict: at which $N$ does plain NMPC stop profiting from a longer
-# horizon? Does a stronger wind hurt the iterated controller more or less than the plain one? And
-# what happens to both below $\varepsilon = 1$?
+# Before you move the controls, predict: at which $N$ does plain NMPC stop profiting from a longer
+# horizon, under each reading? Does a stronger wind hurt the iterated controller more or less than the
+# plain one? And what happens to both below $\varepsilon = 1$?
 
 # %%
 import functools
 
 import ipywidgets as widgets
-from IPython.display import display
 
 from contractive_mpc import cost
 
@@ -165,42 +239,49 @@ lin_hover = cm.linearize(model, np.vstack([x_hover, x_hover]), u_hover[None, :],
 explore_steps = settings.steps(scenario.n_steps, 40)      # the whole maneuver, or 4 s in fast mode
 
 
+def factory(name, P, warm_start):
+    """factory(model, scenario, horizon) for compare: the controller `name` with this P and warm start."""
+    def build(model, scenario, horizon):
+        extra = {"wind_bound": scenario.wind_bound} if name == "iterated" else {}
+        return cm.ALGORITHMS[name](model, scenario.Q, scenario.R, horizon=horizon, terminal=P,
+                                   warm_start=warm_start, **extra)
+    return build
+
+
 @functools.lru_cache(maxsize=64)
-def fly(name, N, wind_bound, epsilon):
-    """One closed loop of the comparison with the given settings (cached)."""
-    windy = climb_forward_land(seed=0, wind_amplitude=wind_bound)
+def fly(N, wind_bound, epsilon, warm_start):
+    """The comparison of both controllers with the given settings (cached)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # a weak P may make the Riccati solver warn
-        P = cm.terminal_weight(lin_hover.A[0], lin_hover.B_u[0], windy.Q, windy.R, regularization=epsilon)
-    extra = {"wind_bound": wind_bound} if name == "iterated" else {}
-    ctrl = cm.ALGORITHMS[name](model, windy.Q, windy.R, horizon=N, terminal=P, **extra)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)   # a run that blows up stops early, with .error set
-        return simulate(ctrl, windy, n_steps=explore_steps)
+        P = cm.terminal_weight(lin_hover.A[0], lin_hover.B_u[0], Q, R, regularization=epsilon)
+    return compare({name: factory(name, P, warm_start) for name in ("iterated", "plain")}, horizons=(N,),
+                   wind_amplitudes=(wind_bound,), n_steps=explore_steps)
 
 
-def compare_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION):
+def compare_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION, warm_start="paper"):
     """Fly iterated robust and plain NMPC with these settings; plot the position errors, print a table."""
-    flown = {name: fly(name, int(N), float(wind_bound), float(epsilon)) for name in ("iterated", "plain")}
+    flown = fly(int(N), float(wind_bound), float(epsilon), warm_start)
+    runs_at = {name: flown.run(name) for name in ("iterated", "plain")}
     with plotting.style():
         fig, ax = plt.subplots(figsize=(8, 3.4))
-        for name, r in flown.items():
+        for name, r in runs_at.items():
             plotting.plot_position_errors(ax, r, **plotting.algorithm_style(name, label=f"{name}, N = {int(N)}"))
-        ax.set_title(f"N = {int(N)}, wind bound {wind_bound:g} N, epsilon = {epsilon:.3g}")
+        ax.set_title(f'N = {int(N)}, wind bound {wind_bound:g} N, epsilon = {epsilon:.3g}, warm_start="{warm_start}"')
         ax.legend(loc="upper left", fontsize=9)
         plt.show()
     print(f"{'controller':<10} {'steps':>6} {'RMS |p|':>8} {'max |p|':>8} {'median step':>12} {'fallbacks':>9}  error")
-    for name, r in flown.items():
+    for name, r in runs_at.items():
         s = r.summary()
         print(f"{name:<10} {s['n_steps']:6d} {s['rms_position_error']:8.3f} {s['max_position_error']:8.3f} "
               f"{1e3 * s['solve_time_median']:9.1f} ms {s['fallback_count']:9d}  {r.error or 'none'}")
-    return flown
+    return {"settings": {"N": int(N), "wind_bound": float(wind_bound), "epsilon": float(epsilon),
+                         "warm_start": warm_start}, **runs_at}
 
 
-explored = compare_at()    # the default settings: the same as the comparison above, over the first steps in fast mode
+explored = compare_at()    # the default settings: the comparison above, over the first steps in fast mode
 
 # %% [markdown]
-# The sliders below call `compare_at` again when you release them (in a running kernel; a notebook
+# The controls below call `compare_at` again when you release them (in a running kernel; a notebook
 # viewer without a kernel shows only the cell above).
 
 # %%
@@ -210,9 +291,10 @@ controls = {
                                       continuous_update=False),
     "epsilon": widgets.FloatLogSlider(value=cost.DARE_REGULARIZATION, base=10, min=-6, max=2, step=0.5,
                                       description="epsilon", readout_format=".1e", continuous_update=False),
+    "warm_start": widgets.ToggleButtons(options=["paper", "hover"], value="paper", description="warm start"),
 }
 explore_output = widgets.Output()
-explore_history = []   # the runs of every setting explored with the sliders, newest last
+explore_history = []   # the runs of every setting explored with the controls, newest last
 
 
 def on_change(_change):
@@ -226,19 +308,27 @@ for control in controls.values():
 display(widgets.VBox([*controls.values(), explore_output]))
 
 # %%
-assert all(r.completed and r.fallback_count == 0 for r in runs.values())
-assert all(rms_total[key] < 1.0 for key in runs)
-assert runs["iterated", 3].iterations.mean() > 1.0          # it does iterate
-assert median["iterated", 3] > median["plain", 3]           # ... and pays for it
-assert all(r.completed and r.fallback_count == 0 for r in explored.values())   # the explorer's default runs
+assert all(r.completed and r.fallback_count == 0 and not r.lost for r in (*runs.values(), *side.values()))
+assert rms_total["plain", 3] > 3.0 * rms_total["iterated", 3]                   # Fig. 5 under the paper's reading
+assert rms_total["plain", 10] < 0.5 * rms_total["plain", 3]                    # a longer horizon helps plain NMPC
+assert rms_total["plain", 10] > 1.2 * rms_total["iterated", 3]                 # ... but N = 10 is not enough
+assert abs(summary["hover", "plain"][0] / summary["hover", "iterated"][0] - 1) < 0.05   # hover: alike
+assert summary["paper", "plain"][1] > 10 and summary["paper", "iterated"][1] > 10      # J0 far above J
+assert summary["hover", "plain"][1] < 1.5 and summary["hover", "iterated"][1] < 1.5    # J0 just above J
+assert summary["paper", "iterated"][2] > 2.9 > summary["hover", "iterated"][2]          # the passes it needs
+thrust_row = {reading: np.abs(lin.B_u[-1][names.index("w")]) for reading, lin in lins.items()}
+assert thrust_row["paper"].max() < 1e-3 * thrust_row["hover"].min()             # no thrust on the last move
+assert median["iterated", 3] > median["plain", 3]                               # iterating costs
+assert all(r.completed and r.fallback_count == 0 for r in (explored["iterated"], explored["plain"]))
 
 # %% [markdown]
 # ## Questions
 #
-# 1. Per solve (last column of the timing table), how does a second-order cone program with (15) and
-#    (21) compare with the quadratic program (14)? Where does the rest of the time per step go?
-# 2. The paper needed a larger $N$ for classical NMPC to match its algorithm. Which ingredient of the
-#    package's plain NMPC might make that unnecessary here? Try `PlainNMPC(..., terminal=...)` with a
-#    weak terminal weight (lesson 2) and compare again.
+# 1. Per solve (last column of the first table), how does a pass of the iterated controller compare with
+#    a solve of the plain problem (14)? Where does the rest of the time per step go?
+# 2. Under the paper's reading, plain NMPC at $N = 10$ still has the $\Omega = 0$ last move. Why does a
+#    longer horizon help it anyway? Predict the effect of the last move on $N = 3$ and on $N = 10$ from
+#    "the horizon is one move shorter".
 # 3. Remark 2 argues that guaranteed stability lets $N$ shrink. Run plain and iterated robust NMPC at
-#    $N = 2$ (below the "number of unstable modes plus one" of Sec. 5.1). What happens?
+#    $N = 2$ under both readings with the controls. With $N = 2$ and the paper's reading, how many moves
+#    does plain NMPC really decide?

@@ -90,6 +90,23 @@ rho_d = b + np.abs(lin.d)
 assert np.allclose(width, cm.algorithms.outer_tube(lin, ctrl.remainder, rho_d))   # the recursion above
 
 # %% [markdown]
+# This is also the tube the controller reports: `plan.tube_lower`, `plan.tube_upper` (and
+# `ctrl.applied_tube(x, u, d)` for any inputs) are centred on the nonlinear prediction under the inputs
+# it chose, with these half-widths (`docs/design.md`, decision 9). Centred instead on the LTV prediction
+# of the decision (`plan.x`), the tube would miss the decision's own linearization error; under the paper's
+# reading of the warm start (16) that error is large at the last stage, where the LTV model was taken
+# without thrust (lesson 5):
+
+# %%
+assert np.allclose(plan.tube_lower, lin.x - width) and np.allclose(plan.tube_upper, lin.x + width)
+lower, upper = ctrl.applied_tube(x_k, plan.u, d_hat)
+print("reported tube = nonlinear prediction -+ w:", np.allclose(lower, plan.tube_lower) and np.allclose(upper, plan.tube_upper))
+gap = np.abs(plan.x - lin.x)
+i_gap, j_gap = np.unravel_index(np.argmax(gap), gap.shape)
+print(f"largest |LTV prediction - nonlinear prediction| under the plan: {gap.max():.3f} in {names[j_gap]} at stage "
+      f"{i_gap}, where the half-width is {width[i_gap, j_gap]:.3f}")
+
+# %% [markdown]
 # ### Your turn: the first step of the recursion
 #
 # Start the recursion by hand. With $w_0 = 0$ the first step is
@@ -234,12 +251,13 @@ for j in (0, 2, 6, 7, 9):
 # The tube depends on the horizon $N$ (how many steps the recursion runs), on the wind bound $b$ (through
 # $\rho_d = b + |\hat d|$ and the remainder bound, whose envelope contains every wind up to $b$), and on
 # the plan it is taken along, which the terminal weight changes ($P$ from the DARE with $Q + \varepsilon I$,
-# lesson 2, passed as `terminal=`). `tube_at` recomputes the tube at the same state $x_k$ and tests it with
+# lesson 2, passed as `terminal=`) and so does the reading of the warm start (16) from which the plan is
+# solved (`warm_start=`, lesson 5). `tube_at` recomputes the tube at the same state $x_k$ and tests it with
 # 100 winds at the vertices of $[-b, b]^3$; the wind estimate is the measured one scaled to the new bound.
 #
 # Predict first: how does the tube's final half-width in $n$ grow with $N$: linearly, quadratically,
 # faster? With $b$? Does the tightness (largest |deviation| / half-width) improve or worsen as the
-# tube grows?
+# tube grows? Does the reading of the warm start change the tube, or only the plan?
 
 # %%
 import functools
@@ -254,12 +272,12 @@ lin_hover = cm.linearize(model, np.vstack([x_hover, x_hover]), u_hover[None, :],
 
 
 @functools.lru_cache(maxsize=64)
-def tube_and_draws(N, wind_bound, epsilon, n_draws=100):
+def tube_and_draws(N, wind_bound, epsilon, warm_start, n_draws=100):
     """The tube at x_k for these settings, and the deviations of n_draws vertex winds (cached)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # a weak P may make the Riccati solver warn
         P = cm.terminal_weight(lin_hover.A[0], lin_hover.B_u[0], Q, R, regularization=epsilon)
-    tube_ctrl = cm.TubeRobustNMPC(model, Q, R, horizon=N, wind_bound=wind_bound, terminal=P)
+    tube_ctrl = cm.TubeRobustNMPC(model, Q, R, horizon=N, wind_bound=wind_bound, terminal=P, warm_start=warm_start)
     x_ref_N, u_ref_N = scenario.reference(scenario.Ts * (k + np.arange(N + 1)))
     d_hat_N = np.tile(run.wind[k - 1] * wind_bound / b, (N, 1))      # the measured wind, scaled to the bound
     plan_N = tube_ctrl.solve(x_k, x_ref_N, u_ref_N[:N], d_hat_N)
@@ -269,9 +287,9 @@ def tube_and_draws(N, wind_bound, epsilon, n_draws=100):
     return tube_ctrl.tube(lin_N), deviations, plan_N
 
 
-def tube_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION):
+def tube_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION, warm_start="paper"):
     """Recompute the tube at x_k; plot it with the Monte Carlo deviations of n, e, h; print the numbers."""
-    w, dev, plan_N = tube_and_draws(int(N), float(wind_bound), float(epsilon))
+    w, dev, plan_N = tube_and_draws(int(N), float(wind_bound), float(epsilon), warm_start)
     inside = np.all(np.abs(dev) <= w + 1e-12, axis=(1, 2))
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(w > 0, np.abs(dev).max(axis=0) / w, np.nan)
@@ -283,7 +301,7 @@ def tube_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION):
             draw_bundle(ax, t_N, dev[:, :, j], color="black", linewidth=0.4, alpha=0.4)
             ax.set_title(f"{label} [m]", fontsize=11)
             ax.set_xlabel("time $t$ [s]")
-        fig.suptitle(f"N = {int(N)}, wind bound {wind_bound:g} N, epsilon = {epsilon:.3g}")
+        fig.suptitle(f'N = {int(N)}, wind bound {wind_bound:g} N, epsilon = {epsilon:.3g}, warm_start="{warm_start}"')
         plt.show()
     print(f"plan: {plan_N.status}; {inside.mean():.0%} of {len(inside)} draws inside the tube; "
           f"final half-widths n, e, h = {w[-1, :3].round(4)} m; "
@@ -294,7 +312,7 @@ def tube_at(N=3, wind_bound=1.0, epsilon=cost.DARE_REGULARIZATION):
 explored = tube_at()    # the default settings: the tube of the Monte Carlo section, with other draws
 
 # %% [markdown]
-# The sliders below call `tube_at` again when you release them (in a running kernel; a notebook viewer
+# The controls below call `tube_at` again when you release them (in a running kernel; a notebook viewer
 # without a kernel shows only the cell above). A new wind bound samples a new remainder bound, which
 # takes about a second.
 
@@ -305,6 +323,7 @@ controls = {
                                       continuous_update=False),
     "epsilon": widgets.FloatLogSlider(value=cost.DARE_REGULARIZATION, base=10, min=-6, max=2, step=0.5,
                                       description="epsilon", readout_format=".1e", continuous_update=False),
+    "warm_start": widgets.ToggleButtons(options=["paper", "hover"], value="paper", description="warm start"),
 }
 explore_output = widgets.Output()
 explore_history = []   # (inside, plan) of every setting explored with the sliders, newest last

@@ -87,19 +87,23 @@ WRONG_ANSWERS: dict[str, list[str]] = {
 WIDGET_PROBES: dict[str, str] = {
     "05_comparison": """
 before = len(explore_history)
-for name, value in {"N": 4, "wind_bound": 0.5, "epsilon": 1.0}.items():
+moves = {"N": 4, "wind_bound": 0.5, "epsilon": 1.0, "warm_start": "hover"}
+for name, value in moves.items():
     controls[name].value = value
-assert len(explore_history) == before + 3, "a slider callback failed"
+assert len(explore_history) == before + len(moves), "a control's callback failed"
 latest = explore_history[-1]
+assert latest["settings"] == moves, latest["settings"]
 assert latest["plain"].horizon == 4 and latest["plain"].n_steps > 0 and latest["iterated"].n_steps > 0
 """,
     "07_outer_tube": """
 before = len(explore_history)
-for name, value in {"N": 5, "wind_bound": 0.5, "epsilon": 1.0}.items():
+moves = {"N": 5, "wind_bound": 0.5, "epsilon": 1.0, "warm_start": "hover"}
+for name, value in moves.items():
     controls[name].value = value
-assert len(explore_history) == before + 3, "a slider callback failed"
+assert len(explore_history) == before + len(moves), "a control's callback failed"
 inside, plan_N = explore_history[-1]
 assert plan_N.u.shape[0] == 5 and len(inside) == 100
+assert tube_and_draws.cache_info().currsize >= len(moves) + 1   # every setting flown, the hover reading included
 """,
 }
 
