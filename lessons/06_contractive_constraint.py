@@ -29,8 +29,11 @@
 # $\lambda_{15}\,(\mathcal J^* - \mathcal J_0) = 0$ with $\mathcal J^* < \mathcal J_0$, its multiplier is
 # zero (`contractive_mpc/algorithms/contractive.py`).
 #
-# This lesson measures that along a run, then finds where a contractive constraint *does* bind: the
-# robust constraint (21) of the tube and iterated problems.
+# This lesson measures that along a run, then looks for where a contractive constraint *does* bind: the
+# robust constraint (21) of the tube and iterated problems. How much room the bounds leave depends on the
+# warm start: under the paper's reading of (16) (the last move $0$ taken as rotor speeds 0, the package's
+# default) $\mathcal J_0$ is many times $\mathcal J$; under the hover reading (`warm_start="hover"`) it is
+# about $1.1\,\mathcal J$ (lesson 5, `docs/design.md`, decision 7). We fly both.
 
 # %%
 import warnings
@@ -57,6 +60,22 @@ scenario = climb_forward_land(seed=0)
 model = cm.DiscreteModel(cm.Quadcopter())
 Q, R = scenario.Q, scenario.R
 n_steps = settings.steps(400, 100)
+
+
+# %% [markdown]
+# ## The problems, as the paper writes them
+#
+# `describe()` prints a controller's problem group by group with its equation number, and a notebook
+# displays the controller as a table with the equations typeset. Problem (17) is (14) plus (15); the tube
+# problem (22) adds (21). Both contractive constraints are handed to the solver as second-order cones,
+# $\|r\|_2 \le \sqrt{\mathcal J_0}$ with $\mathcal J = \|r\|_2^2$: the same set as $\mathcal J \le \mathcal J_0$,
+# exactly, not an approximation (lesson 9 compares the two forms).
+
+# %%
+from IPython.display import display
+
+display(cm.ContractiveNMPC(model, Q, R, horizon=3))
+print(cm.TubeRobustNMPC(model, Q, R, horizon=3, wind_bound=scenario.wind_bound).describe())
 
 
 # %% [markdown]
@@ -104,7 +123,9 @@ dual_15 = np.array([entry["dual"]["(15)"] for entry in contractive.log])
 steps_15 = sum("(15)" in a for a in res_c.active)
 print(f"contractive NMPC (17): (15) active at {steps_15} of {res_c.n_steps} steps")
 print(f"largest multiplier of (15): {np.nanmax(dual_15):.2e}   (threshold for 'active': {ACTIVE_DUAL_TOL:g})")
-print(f"smallest margin J0 - J: {np.min(res_c.J0 - res_c.J):.3e}")
+print(f"smallest margin J0 - J: {np.min(res_c.J0 - res_c.J):.3e}; median J0 / J = {np.median(res_c.J0 / res_c.J):.3g}")
+paths_c = [entry["result"].path for entry in contractive.log]
+print(f"solves settled by the QP-first screening: {paths_c.count('qp')} of {len(paths_c)}")
 
 with plotting.style():
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
@@ -120,8 +141,11 @@ with plotting.style():
     plt.show()
 
 # %% [markdown]
-# The multiplier is at the level of the interior-point solver's tolerance: zero. The margin
-# $\mathcal J_0 - \mathcal J$ is strictly positive: every step improves on its warm start.
+# The multiplier is zero: the QP-first screening (lesson 9) finds the optimum of (14) inside (15) at every
+# step, so the cone solver is never called and (15)'s multiplier is set to 0. The margin
+# $\mathcal J_0 - \mathcal J$ is strictly positive, and large: every step improves on its warm start, by a
+# factor (the median of $\mathcal J_0/\mathcal J$ printed above) that comes from the warm start's last move
+# without thrust.
 #
 # ## The robust constraint (21)
 #
@@ -142,17 +166,24 @@ with plotting.style():
 # $\tilde{\mathbf u} = 0$ still gives $\mathcal J^\Delta = \mathcal J^\Delta_0$ (Remark 5).
 
 # %%
-tube = Recorder(cm.TubeRobustNMPC(model, Q, R, horizon=3, wind_bound=scenario.wind_bound),
-                labels=["(15)", "(21)"])
-res_t = simulate(tube, scenario, n_steps=n_steps)
-iterated_ctrl = cm.IteratedRobustNMPC(model, Q, R, horizon=3, wind_bound=scenario.wind_bound)
-res_i = simulate(iterated_ctrl, scenario, n_steps=n_steps)
-for label, r in (("tube-robust (22)", res_t), ("iterated robust (Alg. 2)", res_i)):
+tubes, tube_runs = {}, {}
+for reading in ("paper", "hover"):
+    tubes[reading] = Recorder(cm.TubeRobustNMPC(model, Q, R, horizon=3, wind_bound=scenario.wind_bound,
+                                                warm_start=reading), labels=["(15)", "(21)"])
+    tube_runs[reading] = r = simulate(tubes[reading], scenario, n_steps=n_steps)
     a15 = sum("(15)" in a for a in r.active)
-    a21 = sum("(21)" in a for a in r.active)
-    print(f"{label:<25}: (15) active at {a15:3d}, (21) active at {a21:3d} of {r.n_steps} steps")
+    a21 = [k for k, a in enumerate(r.active) if "(21)" in a]
+    print(f"tube-robust (22), warm start {reading!r}: (15) active at {a15} steps, (21) at {len(a21)} of "
+          f"{r.n_steps} steps {a21}; median J0_delta / J_delta = {np.median(r.J0_delta / r.J_delta):.3g}")
+
+# %% [markdown]
+# Under the paper's reading $\mathcal J^\Delta_0$ is far above $\mathcal J^\Delta$, as $\mathcal J_0$ is above
+# $\mathcal J$, and (21) never binds. Under the hover reading the bound is tight and (21) binds at a few
+# instants. We take the hover run apart.
+
+# %%
+tube, res_t = tubes["hover"], tube_runs["hover"]
 active_21 = [k for k, a in enumerate(res_t.active) if "(21)" in a]
-print("tube run, steps with (21) active:", active_21)
 
 dual_21 = np.array([entry["dual"]["(21)"] for entry in tube.log])
 with plotting.style():
@@ -161,7 +192,7 @@ with plotting.style():
     ax1.semilogy(res_t.t[active_21], np.abs(dual_21[active_21]), "o", color="black", label="active")
     ax1.axhline(ACTIVE_DUAL_TOL, color="0.4", linestyle=":", label="ACTIVE_DUAL_TOL")
     ax1.set_xlabel("time $t$ [s]")
-    ax1.set_title("multiplier of (21), tube-robust NMPC")
+    ax1.set_title('multiplier of (21), tube-robust NMPC, warm_start="hover"')
     ax1.legend(fontsize=9)
     ax2.semilogy(res_t.t, res_t.J0_delta - res_t.J_delta + 1e-12, **plotting.algorithm_style("tube", label=r"$\mathcal{J}^\Delta_0 - \mathcal{J}^\Delta$"))
     ax2.set_xlabel("time $t$ [s]")
@@ -183,7 +214,7 @@ entry = tube.log[k]
 x, x_ref, u_ref, d, u0 = entry["x"], entry["x_ref"], entry["u_ref"], entry["d"], entry["u0"]
 with_21 = entry["result"]
 
-without_21 = cm.iterate(cm.ContractiveNMPC(model, Q, R, horizon=3), x, x_ref, u_ref, d,
+without_21 = cm.iterate(cm.ContractiveNMPC(model, Q, R, horizon=3, warm_start="hover"), x, x_ref, u_ref, d,
                         max_iterations=1, u_init=u0)
 lin = cm.linearize_rollout(model, x, u0, d)           # the linearization both problems used
 width = tube.ctrl.tube(lin)                            # outer tube half-widths along it
@@ -235,21 +266,53 @@ else:
 # </details>
 
 # %% [markdown]
-# ### And (15) in the iterated problem
+# ### And the iterated problem
 #
-# In Algorithm 2 the bounds $\mathcal J_0(k)$ and $\mathcal J_0^\Delta(k)$ are those of the time instant,
-# computed once from $\mathbf u^0_k$, while the model of iteration $q \ge 1$ is re-linearized along
-# $\mathbf u^{*,q-1}$. Then $\tilde{\mathbf u} = 0$ no longer costs $\mathcal J_0(k)$ and (15) *can* bind
-# or even become infeasible (`contractive_mpc/algorithms/iterated.py`). Lesson 8 looks at the inner
-# iterations one by one.
+# Algorithm 2 re-linearizes along its own latest solution, so pass $q \ge 1$ has a new model and needs
+# bounds. By default (`bounds="previous_pass"`, `docs/design.md`, decision 10) the bounds of pass $q$ are
+# the costs $\mathcal J_0^q$, $\mathcal J^{\Delta,q}_0$ of the previous pass's sequence on its new
+# linearization, as the proof of Theorem 3 does ((41)-(42)): $\tilde{\mathbf u} = 0$ attains them at every
+# pass, the argument above holds pass by pass, and no later pass can be infeasible. `SolveResult.J_bound`
+# and `J_delta_bound` are the bounds of the accepted pass. The log counts a constraint as active when its
+# multiplier exceeds `ACTIVE_DUAL_TOL`; read it together with the margin:
 
 # %%
-assert res_c.completed and res_t.completed and res_i.completed
+iterated = Recorder(cm.IteratedRobustNMPC(model, Q, R, horizon=3, wind_bound=scenario.wind_bound))
+res_i = simulate(iterated, scenario, n_steps=n_steps)
+results_i = [entry["result"] for entry in iterated.log]
+margin_15 = np.array([(r.J_bound - r.J) / r.J_bound for r in results_i])                 # relative margins
+margin_21 = np.array([(r.J_delta_bound - r.J_delta) / r.J_delta_bound for r in results_i])
+flagged_15 = np.array(["(15)" in r.active for r in results_i])
+flagged_21 = np.array(["(21)" in r.active for r in results_i])
+print(f"iterated robust NMPC, {res_i.n_steps} steps, {res_i.iterations.mean():.2f} passes per instant")
+for label, flagged, margin in (("(15)", flagged_15, margin_15), ("(21)", flagged_21, margin_21)):
+    inside = margin[flagged]
+    print(f"{label} flagged active at {flagged.sum():3d} steps; relative margin (bound - value) / bound there: "
+          + (f"from {inside.min():.1e} to {inside.max():.1e}" if flagged.any() else "-"))
+qp_share = [np.mean([r.iteration_paths[q] == "qp" for r in results_i if len(r.iteration_paths) > q]) for q in range(3)]
+print("share of the instants whose pass q was settled by the QP (no cone binds): "
+      + ", ".join(f"q = {q + 1}: {share:.0%}" for q, share in enumerate(qp_share)))
+
+# %% [markdown]
+# Where (21) is flagged, its margin is at the solver's tolerance: it binds, and only at the last pass (the
+# earlier passes are settled by the QP at every instant: no cone is even touched). Where (15) is flagged, its margin
+# is orders of magnitude larger: (15) holds with room to spare, and the multiplier the solver returns,
+# just above the threshold, is what an interior-point method leaves on a constraint that is not active at
+# its tolerance (Clarabel stops at a duality gap of $10^{-7}$; the product of margin and multiplier is
+# below it). (15) does not bind in the iterated problem either. Lesson 8 follows the passes one by one.
+
+# %%
+assert res_c.completed and res_i.completed and all(r.completed for r in tube_runs.values())
 assert steps_15 == 0 and np.nanmax(dual_15) < ACTIVE_DUAL_TOL       # Sec. 5.1: "never active"
-assert np.all(res_c.J <= res_c.J0 * (1 + 1e-6) + 1e-8)
-assert len(active_21) > 0                                           # (21) binds somewhere
+assert set(paths_c) == {"qp"}                                       # ... never even checked by the cone solver
+assert np.all(res_c.J <= res_c.J0 * (1 + 1e-6) + 1e-8) and np.median(res_c.J0 / res_c.J) > 5
+assert not any("(21)" in a for a in tube_runs["paper"].active)      # the paper's reading: room to spare
+assert len(active_21) > 0                                           # hover: (21) binds somewhere
 assert J_delta_without > with_21.J0_delta * (1 + 1e-9)             # ... and there it cuts (17) off
 assert with_21.J_delta <= with_21.J0_delta * (1 + 1e-6) + 1e-8
+assert np.all(margin_15 > 1e-5)                                     # (15) never binds in Algorithm 2 either
+assert flagged_21.any() and np.all(margin_21[flagged_21] < 1e-5)   # (21) does, where it is flagged
+assert res_i.fallback_count == 0
 
 # %% [markdown]
 # ## Questions
