@@ -18,28 +18,35 @@
 #
 # Every controller of the package builds **one** cvxpy problem at construction and changes only the
 # values of its `cp.Parameter`s at each instant: the linearization $A_{k+i|k}, B_{k+i|k}$ of (11), the
-# offsets of the reference, the input bounds, $\mathcal J_0(k)$. This lesson opens that loop:
+# offsets of the reference, the input bounds, $\mathcal J_0(k)$. This lesson is about the package's
+# internals, the subpackage `contractive_mpc.algorithms.backends` (`docs/design.md`, decision 11), and
+# opens that loop:
 #
 # 1. why the problem can be compiled once (DPP: the solver's data are an *affine* function of the
-#    parameters), checked numerically;
-# 2. what `ClarabelProgram` does with that affine map (update Clarabel's numbers in place), and that it
-#    gives the same answer as `Problem.solve`;
-# 3. how (15) $\mathcal J(k) \le \mathcal J_0(k)$ is handed to the solver: as the second-order cone
+#    parameters), checked numerically on `backends.compiled.CompiledProblem`;
+# 2. what `backends.direct.DirectSolve` does with that affine map (update the solver's numbers in place),
+#    and that it gives the same answer as `Problem.solve`;
+# 3. the *QP-first screening* of the cone constraints (15) and (21) (`backends.screening`): a solve
+#    settled by the QP, one settled by the cone solver, `SolveResult.path`, and the share over a run;
+# 4. how (15) $\mathcal J(k) \le \mathcal J_0(k)$ is handed to the solver: as the second-order cone
 #    $\|r\| \le \sqrt{\mathcal J_0}$ with $\mathcal J = \|r\|^2$, and what the literal form would cost.
 
 # %%
 import time
+import warnings
 
 import cvxpy as cp
 import numpy as np
 
 import contractive_mpc as cm
 from contractive_mpc import settings
-from contractive_mpc.algorithms.clarabel_program import ClarabelProgram
+from contractive_mpc.algorithms.backends import CompiledProblem, DirectSolve
 from contractive_mpc.scenarios import climb_forward_land
+from contractive_mpc.simulation import simulate
 
 np.set_printoptions(precision=4, suppress=True, linewidth=110)
-print("fast mode:", settings.fast_mode(), "(nothing here depends on it)")
+warnings.filterwarnings("ignore", message="Solution may be inaccurate")   # see lesson 3
+print("fast mode:", settings.fast_mode())
 scenario = climb_forward_land(seed=0)
 model = cm.DiscreteModel(cm.Quadcopter())
 N = 3
@@ -50,33 +57,42 @@ u_ref, d_hat = u_ref[:N], np.tile([0.3, 0.1, -0.2], (N, 1))
 
 plain = cm.PlainNMPC(model, scenario.Q, scenario.R, horizon=N)
 res = plain.solve(x, x_ref, u_ref, d_hat)
-print(res.status, f"J* = {res.J:.4f}, J0 = {res.J0:.4f}, backend = {plain.backend!r}")
+print(res.status, f"J* = {res.J:.4f}, J0 = {res.J0:.4f}, solver {plain.solver}, backend {plain.backend!r}")
 print("DPP:", plain.problem.is_dcp(dpp=True))
 
 
 # %% [markdown]
 # ## 1. The data are affine in the parameters
 #
-# cvxpy turns the problem into a cone program for Clarabel,
+# cvxpy turns the problem into a cone program,
 #
-# $$\min_z \tfrac12 z^\top P z + q^\top z \quad \text{s.t.}\quad A z + s = b,\ s \in \mathcal K,$$
+# $$\min_z \tfrac12 z^\top P z + q^\top z \quad \text{s.t.}\quad A z + b \in \mathcal K,$$
 #
-# where $z$ stacks $\tilde x$, $\tilde u$ and cvxpy's auxiliary variables. A problem is *DPP*
-# (disciplined parametrized programming) when $P, q, A, b$ depend affinely on the parameters, so cvxpy
-# can compute that map once. Check it: move the parameter `e_x` (the offset $x^r_i - x_{ref,i}$ of
-# the cost) along a direction $\Delta$ and look at the second difference of $A$, $b$ and $q$.
+# where $z$ stacks $\tilde x$, $\tilde u$ and cvxpy's auxiliary variables and $\mathcal K$ is a product of
+# cones (here zeros for the equalities and the non-negative orthant for the input box). A problem is
+# *DPP* (disciplined parametrized programming) when $P, q, A, b$ depend affinely on the parameters, so
+# cvxpy can compute that map once: $\mathrm{vec}(A, b) = T_A\,[p; 1]$, and likewise for $P$ and $q$, with
+# $p$ the stacked parameter values. `CompiledProblem(problem, solver)` compiles once, keeps the tensors,
+# and `form()` reads the Parameters and returns the data. Check the affinity: move the parameter `e_x`
+# (the offset $x^r_i - x_{ref,i}$ of the cost) along a direction $\Delta$ and look at the second difference.
 
 # %%
-def solver_data(problem):
-    data, _, _ = problem.get_problem_data(cp.CLARABEL, enforce_dpp=True)
-    return data["P"].toarray(), data["q"] if "q" in data else data["c"], data["A"].toarray(), data["b"]
+compiled = CompiledProblem(plain.problem, plain.solver)
+print(f"cone program for {plain.solver}: {compiled.n} variables, {compiled.m} rows "
+      f"({compiled.dims.zero} equalities, {compiled.dims.nonneg} inequalities)")
+
+
+def solver_data(compiled):
+    data = compiled.form()
+    return data.P.toarray(), data.q, data.A.toarray(), data.b
+
 
 base = plain.e_x.value.copy()
 direction = np.random.default_rng(0).normal(size=base.shape)
 samples = []
 for t in (0.0, 1.0, 2.0):
     plain.e_x.value = base + t * direction
-    samples.append(solver_data(plain.problem))
+    samples.append(solver_data(compiled))
 plain.e_x.value = base
 for name, d0, d1, d2 in zip(("P", "q", "A", "b"), *samples, strict=True):
     second = np.max(np.abs(d2 - 2 * d1 + d0))
@@ -100,11 +116,11 @@ constraint_matrix_parameters = ...  # a set of Parameter names, e.g. {"e_x"}
 if constraint_matrix_parameters is ...:
     print("not attempted yet: replace ... in the cell above by your answer, then run it and this cell again")
 else:
-    A_base, measured = solver_data(plain.problem)[2], set()
+    A_base, measured = solver_data(compiled)[2], set()
     for parameter in plain.problem.parameters():
         saved = parameter.value.copy()
         parameter.value = saved + np.random.default_rng(1).normal(size=saved.shape)
-        if np.max(np.abs(solver_data(plain.problem)[2] - A_base)) > 0:
+        if np.max(np.abs(solver_data(compiled)[2] - A_base)) > 0:
             measured.add(parameter.name())
         parameter.value = saved
     assert set(constraint_matrix_parameters) == measured, (
@@ -128,48 +144,141 @@ else:
 # Only $b$ moves with `e_x`: cvxpy gives the weighted residual $L_Q(\tilde x_i + e_{x,i})$ an auxiliary
 # variable of its own, defined by an equality row, so the offset lands on the right-hand side; $A$ moves
 # with $A_{k+i|k}, B_{k+i|k}$ and $L_P$. In every case the map is affine, so a solve needs only: gather the
-# parameter values into one vector $p$, multiply by the fixed tensor, and hand the numbers to the solver.
+# parameter values into one vector $p$, multiply by the fixed tensors, and hand the numbers to the solver.
 #
-# ## 2. Updating Clarabel in place
+# ## 2. Updating the solver in place
 #
 # `Problem.solve` redoes more than that at every call: it re-applies the parameters through scipy's
-# sparse constructors, builds a new Clarabel solver and maps the solution back through cvxpy's
-# reduction chain. `ClarabelProgram` (the package's default `backend="direct"`) keeps the tensors,
-# keeps one Clarabel solver and calls its `update` with the new nonzeros (the sparsity pattern never
-# changes); the solution is written back into the cvxpy variables and dual values. Same problem, same
-# answer:
+# sparse constructors, builds a new solver and maps the solution back through cvxpy's reduction chain.
+# `DirectSolve(problem, solver, options, path)` (what `backend="direct"` builds for CLARABEL, DAQP and
+# PIQP) keeps the compiled tensors and one solver workspace, updates its numbers at every solve (the
+# sparsity pattern never changes), and writes the solution back into the cvxpy Variables and dual
+# values. Its `solve()` returns a `SolveOutcome`: status, objective value, path, the time spent inside the
+# solver and its iterations. Same problem, same answer; here for the plain problem's QP solver, DAQP:
 
 # %%
-program = ClarabelProgram(plain.problem, plain.solver_options)
+direct = DirectSolve(plain.problem, plain.solver, {}, "qp")
+
 
 def best_of(solve, repeats=30):
-    times = []
+    """The fastest of `repeats` calls: its return value and its wall time in ms."""
+    best = (None, np.inf)
     for _ in range(repeats):
         start = time.perf_counter()
-        status = solve()
-        times.append(time.perf_counter() - start)
-    return status, 1e3 * min(times)
+        out = solve()
+        elapsed = time.perf_counter() - start
+        if elapsed < best[1]:
+            best = (out, elapsed)
+    return best[0], 1e3 * best[1]
 
-status_direct, t_direct = best_of(program.solve)
-du_direct, J_direct = plain.du.value.copy(), program.value
+
+outcome, t_direct = best_of(direct.solve)
+du_direct = plain.du.value.copy()
+
 
 def cvxpy_solve():
-    plain.problem.solve(solver=cp.CLARABEL, **plain.solver_options)
+    plain.problem.solve(solver=plain.solver)
     return plain.problem.status
 
+
 status_cvxpy, t_cvxpy = best_of(cvxpy_solve)
-print(f"ClarabelProgram.solve: {status_direct}, J* = {J_direct:.6f}, {t_direct:.2f} ms "
-      f"(of which inside Clarabel {1e3 * program.call_time:.2f} ms)")
-print(f"Problem.solve:         {status_cvxpy}, J* = {plain.problem.value:.6f}, {t_cvxpy:.2f} ms")
+print(f"DirectSolve.solve: {outcome.status}, J* = {outcome.value:.6f}, {t_direct:.2f} ms "
+      f"(of which inside {plain.solver} {1e3 * outcome.solver_time:.2f} ms, {outcome.iterations} iteration(s))")
+print(f"Problem.solve:     {status_cvxpy}, J* = {plain.problem.value:.6f}, {t_cvxpy:.2f} ms")
 print("largest |du_direct - du_cvxpy|:", np.max(np.abs(du_direct - plain.du.value)), "rad/s")
-assert status_direct == status_cvxpy == "optimal"
+assert outcome.status == status_cvxpy == "optimal"
 assert np.allclose(du_direct, plain.du.value, atol=1e-6)
 
 # %% [markdown]
 # The times depend on the machine (and are not what the tests check); the ratio is what to look at. The
-# benchmarks (`benchmarks/README.md`) measure it over whole runs.
+# benchmarks (`benchmarks/README.md`) measure it over whole runs. `ctrl.optimize()` is the same call for
+# a controller's own backend, with its Parameters as they are now.
 #
-# ## 3. How (15) reaches the solver
+# ## 3. The QP-first screening of (15) and (21)
+#
+# (15) and (21) are second-order cones, so the contractive, tube and iterated problems need a cone solver
+# (CLARABEL by default). But the problem *without* them is a QP, and if the QP's optimum happens to
+# satisfy the cones it is the optimum of the whole problem, exactly: it is feasible, and nothing in a
+# smaller set can do better; the cones' multipliers are then zero. So each solve runs the QP first (DAQP)
+# and calls the cone solver only when a cone is violated at the QP's point. `SolveResult.path` (and
+# `SolveOutcome.path`) says which settled it: `"qp"` or `"socp"`.
+#
+# At our state the tube problem (22) is settled by the QP. Then lower $\mathcal J_0^\Delta$ by hand to just
+# below the QP point's worst-case cost, `tube.sqrt_J0_delta` being the Parameter $\sqrt{\mathcal J_0^\Delta}$,
+# and call `tube.optimize()`: the QP's point now violates (21), and the cone solver takes the whole problem.
+
+# %%
+tube = cm.TubeRobustNMPC(model, scenario.Q, scenario.R, horizon=N, wind_bound=scenario.wind_bound)
+print(f"tube problem: solver {tube.solver}, screening with {tube.qp_solver}")
+res_t = tube.solve(x, x_ref, u_ref, d_hat)
+print(f"solve:            path {res_t.path!r}, J = {res_t.J:.4f}, J_delta = {res_t.J_delta:.4f} <= "
+      f"J0_delta = {res_t.J0_delta:.4f}; multiplier of (21) {tube.dual('(21)'):.1e}")
+
+always_cone = cm.TubeRobustNMPC(model, scenario.Q, scenario.R, horizon=N, wind_bound=scenario.wind_bound,
+                                qp_solver=None)          # no screening: CLARABEL every time
+res_cone = always_cone.solve(x, x_ref, u_ref, d_hat)
+print(f"without screening: path {res_cone.path!r}, max |u_screened - u_cone| = "
+      f"{np.abs(res_t.u - res_cone.u).max():.1e} rad/s")
+
+tube.sqrt_J0_delta.value = np.sqrt(0.999 * res_t.J_delta)
+tightened = tube.optimize()
+print(f"J0_delta lowered to {0.999 * res_t.J_delta:.4f}: {tightened.status}, path {tightened.path!r}, "
+      f"objective {tightened.value:.4f}, {tightened.iterations} iterations in all; multiplier of (21) "
+      f"{tube.dual('(21)'):.3g}, of (15) {tube.dual('(15)'):.1e}")
+
+# %% [markdown]
+# The tightened problem costs a little more, its (21) is active with a positive multiplier, and its
+# `SolveOutcome` counts the iterations of both solvers (the QP's and the cone solver's).
+#
+# ### Over a run
+#
+# How often does the QP settle a solve? In the iterated controller of Sec. 5.1 (three passes per
+# instant), a thin wrapper logs every `SolveResult`; `iteration_paths` has the path of each pass.
+
+# %%
+class Recorder:
+    """A controller for simulate() that keeps every SolveResult of the controller it wraps."""
+
+    def __init__(self, ctrl):
+        self.ctrl, self.model, self.horizon, self.name = ctrl, ctrl.model, ctrl.horizon, ctrl.name
+        self.results = []
+
+    def reset(self):
+        self.ctrl.reset()
+        self.results = []
+
+    def solve(self, x, x_ref, u_ref, d):
+        self.results.append(self.ctrl.solve(x, x_ref, u_ref, d))
+        return self.results[-1]
+
+
+n_steps = settings.steps(scenario.n_steps, 100)
+runs = {}
+for label, qp_solver in (("screened", "auto"), ("cone solver every time", None)):
+    recorder = Recorder(cm.IteratedRobustNMPC(model, scenario.Q, scenario.R, horizon=N,
+                                              wind_bound=scenario.wind_bound, qp_solver=qp_solver))
+    runs[label] = (recorder, simulate(recorder, scenario, n_steps=n_steps))
+recorder, run = runs["screened"]
+passes = [path for r in recorder.results for path in r.iteration_paths]
+by_pass = [[r.iteration_paths[q] for r in recorder.results if len(r.iteration_paths) > q] for q in range(3)]
+print(f"{len(recorder.results)} instants, {len(passes)} passes: {passes.count('qp') / len(passes):.0%} of the passes "
+      f"settled by the QP, {np.mean([r.path == 'qp' for r in recorder.results]):.0%} of the instants entirely")
+print("by pass: " + ", ".join(f"q = {q + 1}: {paths.count('qp') / len(paths):.0%}" for q, paths in enumerate(by_pass)))
+for label, (_, r) in runs.items():
+    print(f"{label:<24}: median step {1e3 * np.median(r.solve_time[1:]):.1f} ms, RMS error "
+          f"{r.summary()['rms_position_error']:.4f} m")
+deviation = np.abs(runs["screened"][1].u - runs["cone solver every time"][1].u).max()
+print(f"largest difference of the applied inputs between the two runs: {deviation:.1e} rad/s")
+
+# %% [markdown]
+# In this run the first two passes never needed the cone solver: at the first, the bounds are the costs
+# of the warm start, loose under the paper's reading (lesson 6); at the second, the costs of the first
+# pass's sequence on its new linearization (`docs/design.md`, decision 10), still far from the fixed point.
+# At the third, with steps of a fraction of a rad/s, (21) binds at a share of the instants (lesson 6) and
+# the cone solver takes over. Both runs fly the same closed loop, to the solvers' tolerances; the screened
+# one saves the cone solves it does not need.
+#
+# ## 4. How (15) reaches the solver
 #
 # The cost (12) is the squared norm of one stacked residual,
 # $\mathcal J = \|r\|^2$ with $r = \big(L_Q(x_i - x_{ref,i}),\ L_R(u_i - u_{ref,i}),\ L_P(x_N - x_{ref,N})\big)$,
@@ -182,7 +291,7 @@ N10 = 10
 x_ref10, u_ref10 = scenario.reference(scenario.Ts * (120 + np.arange(N10 + 1)))
 contractive = cm.ContractiveNMPC(model, scenario.Q, scenario.R, horizon=N10)
 res_c = contractive.solve(x, x_ref10, u_ref10[:N10], np.tile([0.3, 0.1, -0.2], (N10, 1)))
-print(contractive.constraints["(15)"][0])
+print(contractive.constraints["(15)"][0])     # as cvxpy sees it: PnormApprox is its class of the 2-norm (exact for p = 2)
 print(f"J = {contractive.J.value:.6f},  |r|^2 = {cp.norm(contractive.cost_residual).value ** 2:.6f}")
 
 J0 = cp.Parameter(nonneg=True, value=res_c.J0)
@@ -191,25 +300,31 @@ forms = {
     "cone |r| <= sqrt(J0)": contractive.problem,
     "literal J <= J0": cp.Problem(cp.Minimize(contractive.J), others + [contractive.J <= J0]),
 }
-solutions = {}
+solutions, iterations = {}, {}
 for label, problem in forms.items():
     data, _, _ = problem.get_problem_data(cp.CLARABEL, enforce_dpp=True)
     problem.solve(solver=cp.CLARABEL, **contractive.solver_options)
-    solutions[label] = contractive.du.value.copy()
-    print(f"{label:22s} cones {data['dims'].soc}, Clarabel iterations {problem.solver_stats.num_iters}, "
-          f"J* = {problem.value:.6f}")
+    solutions[label], iterations[label] = contractive.du.value.copy(), problem.solver_stats.num_iters
+    print(f"{label:22s} cones {data['dims'].soc}, Clarabel iterations {iterations[label]}, J* = {problem.value:.6f}")
 gap = np.max(np.abs(solutions["cone |r| <= sqrt(J0)"] - solutions["literal J <= J0"]))
 print("largest difference of du between the two forms:", gap)
-assert gap < 1e-5
 
 # %% [markdown]
 # Both forms give the same solution; the cone form gives Clarabel one cone for (15) instead of one per
-# term of (12), and fewer iterations (here 8 against 12; 8 against 11 at $N = 50$ in the benchmarks). Its multiplier
-# $\mu$ belongs to $\|r\| \le \sqrt{\mathcal J_0}$; `ctrl.dual("(15)")` reports the multiplier of the
-# paper's form, $\lambda = \mu / (2\sqrt{\mathcal J_0})$ (the two Lagrangians have the same stationary
-# point; `tests/test_clarabel_program.py` checks the same conversion for (21) against
-# $d\mathcal J^*/d\mathcal J_0^\Delta$ by finite differences).
-#
+# term of (12), and fewer iterations. Its multiplier $\mu$ belongs to $\|r\| \le \sqrt{\mathcal J_0}$;
+# `ctrl.dual("(15)")` reports the multiplier of the paper's form, $\lambda = \mu / (2\sqrt{\mathcal J_0})$
+# (the two Lagrangians have the same stationary point; `tests/test_backends.py` checks the same conversion
+# for (21) against $d\mathcal J^*/d\mathcal J_0^\Delta$ by finite differences).
+
+# %%
+assert res.status == "optimal" and res.path == "qp"
+assert res_t.path == "qp" and np.abs(res_t.u - res_cone.u).max() < 1e-4          # the screening is exact
+assert tightened.status == "optimal" and tightened.path == "socp" and tube.dual("(21)") > 1e-3
+assert by_pass[0].count("qp") == len(by_pass[0]) and 0 < passes.count("qp") < len(passes)
+assert all(r.fallback_count == 0 and r.completed for _, r in runs.values()) and deviation < 1e-2
+assert gap < 1e-5 and iterations["cone |r| <= sqrt(J0)"] <= iterations["literal J <= J0"]
+
+# %% [markdown]
 # ## Questions
 #
 # 1. `L_Q` is not a Parameter of `PlainNMPC`, while `L_P` is. Why does the package need to change
@@ -217,5 +332,8 @@ assert gap < 1e-5
 #    Parameter cost in the compiled problem (exercise above)?
 # 2. Show that $\lambda = \mu / (2\sqrt{\mathcal J_0})$: write the KKT stationarity condition of
 #    $\min \mathcal J$ s.t. $\mathcal J \le \mathcal J_0$ and of the cone form, and compare.
-# 3. Why can `ClarabelProgram` keep one solver and only update its numbers, while a problem whose
-#    *structure* changed (a new constraint, a longer horizon) needs a new one?
+# 3. The screening's argument needs the QP's point to satisfy every cone *to a tolerance*
+#    (`backends.screening.SCREEN_RTOL`). What could go wrong with a loose one? Under the other reading
+#    of Algorithm 2's bounds, `bounds="instant"` (lesson 8), $\tilde{\mathbf u} = 0$ no longer attains the
+#    bounds of the later passes. Predict what that does to the share of passes the QP settles, then
+#    measure it with the `Recorder` above.
