@@ -78,6 +78,7 @@ WRONG_ANSWERS: dict[str, list[str]] = {
         " <= robust.tolerance))",
     ],
     "09_inside_one_solve": ['constraint_matrix_parameters = {"A", "B_u"}'],  # L_P forgotten
+    "10_adding_a_constraint": ["pitch_rule = lambda p: cp.abs(p.dx[1:, 7]) <= 0.08"],  # on the deviation, not the pitch
 }
 
 
