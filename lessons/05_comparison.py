@@ -34,6 +34,9 @@
 # decision 7.
 
 # %%
+# %matplotlib inline
+# (the inline backend loaded now: Comparison.plot() draws outside pyplot, and its figure shows as an image
+# only once the backend is loaded)
 import warnings
 
 import matplotlib.pyplot as plt
@@ -83,7 +86,8 @@ display(fig5.plot(caption="Sec. 5.1 maneuver, seed-0 wind, warm start (16) read 
 
 # %% [markdown]
 # The runs are in the comparison: `fig5.run(label, N=...)` is the `SimulationResult` of one case, with
-# every logged state, input, cost and step time. The RMS error per axis, and the computation:
+# every logged state, input, cost and step time. The RMS error per axis, the computation, and Fig. 5 again
+# with one colour per horizon:
 # `result.solve_time[k]` is the wall time of control step $k$ (linearization, solves, bookkeeping),
 # measured inside the controller; step 0 also compiles the problem and is left out.
 
@@ -102,6 +106,23 @@ for (name, N), r in runs.items():
           f"{median[name, N]:7.2f}ms {np.percentile(times, 95):7.2f}ms {r.iterations.mean():7.2f} {per_solve:7.2f}ms")
 ratio = rms_total["plain", 3] / rms_total["iterated", 3]
 print(f"\nRMS error of plain N = 3 / iterated robust N = 3: {ratio:.2f}")
+
+
+def style(name, N):
+    if name == "iterated":
+        return plotting.algorithm_style("iterated", label=f"iterated robust NMPC, N = {N}", linewidth=2.4)
+    if N == 3:
+        return plotting.algorithm_style("plain", label="plain NMPC (14), N = 3")
+    return plotting.horizon_style(N, label=f"plain NMPC (14), N = {N}")
+
+
+with plotting.style():   # the same runs, one colour per horizon
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for (name, N), r in runs.items():
+        plotting.plot_position_errors(ax, r, **style(name, N))
+    ax.legend(loc="upper left", fontsize=9)
+    ax.set_title("Fig. 5: position error, Sec. 5.1 maneuver")
+    plt.show()
 
 # %% [markdown]
 # ## Reading the numbers

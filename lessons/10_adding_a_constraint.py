@@ -361,7 +361,9 @@ for label, x in (("level, at the reference", x_ref[0]), ("rolling at 0.6 rad/s",
 
 # %% [markdown]
 # `describe()` prints the whole problem, the groups you added included (as cvxpy prints them), and the
-# controller displays it as a table in a notebook. The iterated controller with the roll bound:
+# controller displays it as a table in a notebook. The iterated controller with the roll bound; read
+# cvxpy's `abs(x_lin + dx[1:4, 6])` as $|(x^r + \tilde x)_{i,6}|$ for $i = 1, 2, 3$: cvxpy prints the index
+# of the sum `p.x[1:, 6]` without the parentheses.
 
 # %%
 shown = iterated()
