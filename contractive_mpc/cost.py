@@ -33,10 +33,12 @@ from .validation import as_array, choice, nonnegative_float, weight_matrix
 TERMINAL_WEIGHT_METHODS = ("lyapunov", "dare")
 
 #: ``epsilon`` of the Riccati equation with ``Q + epsilon I`` (``method="dare"``). Chosen by a
-#: sweep of 10 wind seeds (1 N) on both maneuvers with plain and iterated NMPC at N = 3:
-#: epsilon = 1 lost 4-6 of 10 flights in each of the four cases (lateral divergence), 3, 10
-#: and 30 lost none, and the RMS position error of the climb fell from 0.46 m (1) to 0.29
-#: (3), 0.23 (10), 0.19 m (30). 10 is the size of the weights (23) gives the states it does
+#: sweep of 10 wind seeds (1 N) on both maneuvers with plain and iterated NMPC at N = 3, with
+#: the warm start (16) read as hover: epsilon = 1 lost 4-6 of 10 flights in each of the four
+#: cases (lateral divergence), 3, 10 and 30 lost none, and the RMS position error of the climb
+#: fell from 0.46 m (1) to 0.29 (3), 0.23 (10), 0.19 m (30). Re-measured with the paper's
+#: reading of (16), the default (lesson 2; plain NMPC, N = 3, seeds 0-9): epsilon = 1 and 3
+#: lose all 10 flights, 10 none. 10 is the size of the weights (23) gives the states it does
 #: weigh; the terminal cost then weighs every state at least that much.
 DARE_REGULARIZATION = 10.0
 

@@ -295,11 +295,12 @@ print("share of the instants whose pass q was settled by the QP (no cone binds):
 
 # %% [markdown]
 # Where (21) is flagged, its margin is at the solver's tolerance: it binds, and only at the last pass (the
-# earlier passes are settled by the QP at every instant: no cone is even touched). Where (15) is flagged, its margin
-# is orders of magnitude larger: (15) holds with room to spare, and the multiplier the solver returns,
-# just above the threshold, is what an interior-point method leaves on a constraint that is not active at
-# its tolerance (Clarabel stops at a duality gap of $10^{-7}$; the product of margin and multiplier is
-# below it). (15) does not bind in the iterated problem either. Lesson 8 follows the passes one by one.
+# earlier passes are settled by the QP at every instant: no cone is even touched). (15) keeps a margin orders
+# of magnitude larger: it holds with room to spare. When (21) binds, the interior-point solver still leaves
+# a small multiplier on (15) (up to about $10^{-4}$: Clarabel stops at a duality gap of $10^{-7}$, and the
+# product of margin and multiplier is below it), which is why `ACTIVE_DUAL_TOL` is $10^{-4}$, measured on
+# this run: (21)'s multipliers where it binds are $10^{-3}$ and more. (15) does not bind in the iterated
+# problem either. Lesson 8 follows the passes one by one.
 
 # %%
 assert res_c.completed and res_i.completed and all(r.completed for r in tube_runs.values())

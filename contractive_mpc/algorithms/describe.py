@@ -19,7 +19,7 @@ SYMBOLS = (
      "deviations from the linearization trajectory (x^r, u^r), eq. (10): the decision"),
     ("x_lin, u_lin", r"x^r_{k+i|k},\ u^r_{k+i|k}",
      "linearization trajectory: the nonlinear prediction under the warm start u^0 (16)"),
-    ("x_ref, u_ref", r"x^{ref}_{k+i},\ u^{ref}_{k+i}", "the maneuver's reference (u_ref = hover)"),
+    ("x_ref, u_ref", r"x^{ref}_{k+i},\ u^{ref}_{k+i}", "the maneuver's reference (u_ref: the equilibrium input)"),
     ("A, B_u", r"A_{k+i|k},\ B_{u,k+i|k}", "Jacobians (11) of the discrete map along (x^r, u^r)"),
     ("c", r"c_i = F(x^r_i, u^r_i, d_i) - x^r_{i+1}", "residual of the trajectory (zero along a rollout)"),
     ("e_x, e_u", r"x^r_i - x^{ref}_i,\ u^r_i - u^{ref}_i", "offsets of the linearization trajectory"),
@@ -43,15 +43,16 @@ def plain_groups(ctrl) -> list[tuple[str, str, str]]:
          r"\tilde x_{i+1} = A_i \tilde x_i + B_{u,i} \tilde u_i + c_i,\quad i = 0, \dots, N-1",
          f"dx_(i+1) = A_i dx_i + B_u,i du_i + c_i, i = 0..{N - 1} (eq. (9); c_i = 0 along a rollout)"),
         ("U", r"u_{min} - u^r_i \le \tilde u_i \le u_{max} - u^r_i",
-         "u_i in U, a box on the rotor speeds: u_min - u^r_i <= du_i <= u_max - u^r_i"),
+         "u_i in U, a box on the inputs: u_min - u^r_i <= du_i <= u_max - u^r_i"),
     ]
 
 
 def _user_groups(ctrl) -> list[tuple[str, str, str]]:
     out = []
     for label, (group, penalty) in ctrl._user_groups.items():
-        text = "; ".join(str(c) for c in group) + (" (softened: slack penalised in the objective)" if penalty
-                                                  is not None else "")
+        # cvxpy prints p.x[1:, 6] as x_lin + dx[1:4, 6]: the indexing applies to the sum (x_lin + dx).
+        text = ("; ".join(str(c) for c in group) + "  [x_lin + dx is p.x, u_lin + du is p.u]"
+                + (" (softened: slack penalised in the objective)" if penalty is not None else ""))
         out.append((label, r"\texttt{" + label + "}", text))
     return out
 

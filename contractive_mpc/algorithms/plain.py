@@ -67,8 +67,10 @@ DENSE_QP_LIMIT = 652
 FEASIBILITY_TOL = 1e-6
 
 # A dual value above this (the multiplier is dimensionless for (15) and (21)) marks a
-# constraint active; interior-point solvers return about 1e-9 for inactive ones.
-ACTIVE_DUAL_TOL = 1e-5
+# constraint active. Measured on the iterated controller over Sec. 5.1 (Clarabel at 1e-7): where
+# (21) binds (relative margin <= 1.8e-6, 227 steps) its multiplier is 1.1e-3 to 0.25; (15) never
+# binds there (margin >= 4e-4) yet the interior point leaves it up to 8.7e-5 when (21) binds.
+ACTIVE_DUAL_TOL = 1e-4
 
 # Peak memory of cvxpy's DPP compilation, measured (peak RSS of a fresh process building the
 # controller): plain 140-154 MiB at N = 10-150; contractive 1277 MiB at N = 100; tube 210, 407,
