@@ -1323,7 +1323,8 @@ class Comparison:
         matplotlib.figure.Figure
             Displays itself as the value of a notebook cell.
         """
-        from matplotlib.ticker import NullFormatter, ScalarFormatter
+        _register_notebook_display()
+        from matplotlib.ticker import LogLocator, ScalarFormatter
 
         from . import plotting
 
@@ -1351,10 +1352,13 @@ class Comparison:
                     ax1.plot(x, y, marker=kw["marker"], color=kw["color"], linestyle="none", markersize=8, label=label)
                 text = f"N={s['N']}" + (f", {s['wind_N']:g} N" if several_winds else "")
                 ax1.annotate(text, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=9)
-            if all(s["step_median_ms"] > 0 for s in summary if math.isfinite(s["step_median_ms"])):
+            times = [s["step_median_ms"] for s in summary if math.isfinite(s["step_median_ms"])]
+            if times and min(times) > 0 and max(times) > 3 * min(times):  # a log axis only over a wide range
                 ax1.set_xscale("log")
                 ax1.xaxis.set_major_formatter(ScalarFormatter())
-                ax1.xaxis.set_minor_formatter(NullFormatter())
+                ax1.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))  # the decade may hold no major tick
+                ax1.xaxis.set_minor_formatter(ScalarFormatter())
+                ax1.tick_params(axis="x", which="minor", labelsize=8)
             ax1.set_xlabel("median time per step (ms)")
             ax1.set_ylabel("RMS position error (m)")
             seeds = sorted({r["seed"] for r in self.rows})
@@ -1396,13 +1400,20 @@ class Comparison:
         groups: dict[tuple, list] = {}
         for r, run in sel:
             groups.setdefault((r["algorithm"], r["N"]), []).append(run)
+        horizons: dict[str, list] = {}
+        for alg, N in groups:
+            horizons.setdefault(alg, []).append(N)
+        dashes = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 3)))
         for (alg, N), runs in sorted(groups.items(), key=lambda kv: (self._rank(kv[0][0]), kv[0][1])):
             kw = _style(alg)
             K = min(run.n_steps for run in runs)
             t = runs[0].t[:K]
             errs = np.array([run.position_error[:K] for run in runs])
             label = f"{kw['label']}, N={N}" + (f" (median of {len(runs)})" if len(runs) > 1 else "")
-            ax.plot(t, np.median(errs, axis=0), color=kw["color"], linestyle=kw["linestyle"], label=label)
+            # One algorithm at several horizons: one colour, told apart by the dash pattern.
+            ranks = sorted(horizons[alg])
+            style = kw["linestyle"] if len(ranks) == 1 else dashes[ranks.index(N) % len(dashes)]
+            ax.plot(t, np.median(errs, axis=0), color=kw["color"], linestyle=style, label=label)
             if len(runs) > 1:
                 ax.fill_between(t, errs.min(axis=0), errs.max(axis=0), color=kw["color"], alpha=0.15, linewidth=0)
         ax.set_xlabel("time (s)")
@@ -1435,6 +1446,24 @@ class Comparison:
 
 _MARKERS = {"iterated": "o", "tube": "s", "contractive": "^", "plain": "v", "ipopt": "D", "cannon": "P"}
 _OTHER_MARKERS = ("X", "*", "h", "<", ">", "p")
+
+
+def _register_notebook_display() -> None:
+    """In a notebook, load the inline backend, which registers how a Figure displays.
+
+    The figure is made without pyplot (no global state); a fresh kernel then shows it as text
+    until the backend module is imported, which pyplot does only when it first draws.
+    """
+    import matplotlib
+
+    backend = str(matplotlib.get_backend())
+    if "inline" in backend:
+        import importlib
+
+        try:
+            importlib.import_module("matplotlib_inline.backend_inline")
+        except ImportError:  # not in a Jupyter kernel
+            pass
 
 
 def _style(name: str) -> dict:
