@@ -95,6 +95,27 @@ def available_memory_mib() -> float:
     return available if soft == resource.RLIM_INFINITY else min(available, soft / 2**20)
 
 
+class FixedAttribute:
+    """A controller attribute fixed when it is built: read it, and setting it says why not.
+
+    The problem is compiled for its solver and backend when the controller is built, so a
+    later change would be silently ignored; instead it raises :class:`ProblemCompiledError`.
+    """
+
+    def __init__(self, stored: str, doc: str):
+        self.stored, self.__doc__ = stored, f"{doc} Fixed when the controller is built."
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else getattr(obj, self.stored)
+
+    def __set__(self, obj, value):
+        raise ProblemCompiledError(f"{self.name}: fixed when the controller is built (the problem is compiled "
+                                   f"for it); build a new controller with {self.name}={value!r}")
+
+
 def assign(parameter: cp.Parameter, value) -> None:
     """Set a Parameter's value without cvxpy's validation.
 
@@ -218,35 +239,9 @@ class PlainNMPC:
         self._compile()
 
     # ------------------------------------------------------------------ fixed after construction
-    @property
-    def solver(self) -> str:
-        """The solver of the whole problem (fixed when the controller is built)."""
-        return self._solver
-
-    @solver.setter
-    def solver(self, value):
-        raise ProblemCompiledError(f"solver: fixed when the controller is built (the problem is compiled for "
-                                   f"{self._solver}); build a new controller with solver={value!r}")
-
-    @property
-    def qp_solver(self) -> str | None:
-        """The QP solver of the screening, or None (fixed when the controller is built)."""
-        return self._qp_solver
-
-    @qp_solver.setter
-    def qp_solver(self, value):
-        raise ProblemCompiledError(f"qp_solver: fixed when the controller is built; build a new controller "
-                                   f"with qp_solver={value!r}")
-
-    @property
-    def backend(self) -> str:
-        """``"direct"`` or ``"cvxpy"``: how the whole problem reaches its solver."""
-        return self._backend_name
-
-    @backend.setter
-    def backend(self, value):
-        raise ProblemCompiledError(f"backend: fixed when the controller is built; build a new controller "
-                                   f"with backend={value!r}")
+    solver = FixedAttribute("_solver", "The solver of the whole problem (cvxpy name).")
+    qp_solver = FixedAttribute("_qp_solver", "The QP solver of the screening, or None.")
+    backend = FixedAttribute("_backend_name", '``"direct"`` or ``"cvxpy"``: how the whole problem reaches its solver.')
 
     @property
     def solver_options(self) -> dict:
