@@ -31,8 +31,8 @@
 # $\psi^{\mathrm{ref}} = \operatorname{atan2}(e_c - e, n_c - n)$, and the reference body velocities are
 # the path velocity rotated by $-\psi$. Sec. 5.2 and Fig. 4 mention no wind, so the spiral is flown in
 # calm air (`docs/design.md`, decision 8), by the robust controller still designed for $|d| \le 1$ N;
-# `scenarios.spiral_descent_gusts` is the same maneuver in the gusts of Sec. 5.1 (question 4). The
-# package's Figs. 3 and 4 (`contractive_mpc.figures.fig3_spiral_data`, `fig4_spiral_data`) come from the
+# `scenarios.spiral_descent_gusts` is the same maneuver in the gusts of Sec. 5.1, flown beside it at the
+# end of the lesson. The package's Figs. 3 and 4 (`contractive_mpc.figures.fig3_spiral_data`, `fig4_spiral_data`) come from the
 # same run.
 
 # %%
@@ -183,7 +183,8 @@ print("RMS error before touchdown, (n, e, h) =", rms_axes.round(3), "m")
 u = result.u
 print("mean |Omega_0 - Omega_2| =", np.mean(np.abs(u[:, 0] - u[:, 2])).round(3),
       "rad/s;  mean |Omega_0 - Omega_1| =", np.mean(np.abs(u[:, 0] - u[:, 1])).round(3), "rad/s")
-settled = (result.t >= t_start + 2.0) & (result.t < scenario.values["touchdown_time"][0])   # on the spiral, 2 s in
+settled = ((result.t >= t_start + 2.0 - 1e-9)                                               # on the spiral, 2 s in,
+           & (result.t <= scenario.values["touchdown_time"][0] - 2.0 + 1e-9))                 # until 2 s before the stop
 if settled.any():
     print(f"on the spiral: std of each rotor speed {u[settled].std(axis=0).round(3)} rad/s "
           f"(hover {model.model.hover_speed:.1f} rad/s); median J = {np.median(result.J[settled]):.3g}")
@@ -239,6 +240,94 @@ else:
 #
 # </details>
 
+# %% [markdown]
+# ## Calm air against gusts
+#
+# The paper flies Sec. 5.2 without wind (it mentions none), and the constant inputs and the vanishing cost
+# of Fig. 4 are what calm air gives. How much of it survives the 1 N gusts of Sec. 5.1? The same controller
+# flies `scenarios.SCENARIOS["spiral_descent_gusts"]`, the same maneuver in the gusts of Fig. 1 (the
+# controller is designed for 1 N in both cases; calm air is one admissible wind among many). The
+# statistics use the windows of `figures/README.md`: *while spiralling* is from 2 s after the spiral starts
+# to 2 s before touchdown (the turn-in and the stop left out), the heading error (the body $x$-axis against
+# the bearing of the centre) from 2 s after the start to touchdown, *on the ground* from touchdown to the end.
+
+# %%
+from contractive_mpc import figures              # figures.heading_error: the angle to the bearing of the centre
+from contractive_mpc.scenarios import SCENARIOS
+
+gusts = SCENARIOS["spiral_descent_gusts"](seed=0)
+print(gusts.caption())
+gust_ctrl = cm.IteratedRobustNMPC(model, gusts.Q, gusts.R, horizon=3, wind_bound=gusts.wind_bound)
+result_gusts = simulate(gust_ctrl, gusts, n_steps=n_steps)
+t_touchdown = scenario.values["touchdown_time"][0]
+
+
+def spiral_statistics(r):
+    """The numbers of Sec. 5.2's observations for one run (NaN where the run is too short)."""
+    t, K = r.t, r.n_steps
+    spiralling = (t >= t_start + 2.0 - 1e-9) & (t <= t_touchdown - 2.0 + 1e-9)
+    looking = (t >= t_start + 2.0 - 1e-9) & (t <= t_touchdown + 1e-9)
+    ground = t >= t_touchdown - 1e-9
+    look = np.degrees(figures.heading_error(r.x[:K, :2], r.x[:K, 8], (c_n, c_e)))
+
+    def on(mask, fn, values):
+        return fn(values[mask]) if mask.any() else np.nan
+
+    return {
+        "rotor std while spiralling [rad/s]": on(spiralling, lambda u: np.std(u, axis=0).max(), r.u),
+        "J while spiralling, 5th pct": on(spiralling, lambda J: np.percentile(J, 5), r.J),
+        "J while spiralling, median": on(spiralling, np.median, r.J),
+        "J while spiralling, 95th pct": on(spiralling, lambda J: np.percentile(J, 95), r.J),
+        "J on the ground, median": on(ground, np.median, r.J),
+        "J at the end": r.J[-1] if ground.any() else np.nan,
+        "heading error, RMS [deg]": on(looking, lambda a: np.sqrt(np.mean(a**2)), look),
+        "heading error, max [deg]": on(looking, np.max, look),
+        "RMS position error [m]": r.summary()["rms_position_error"],
+    }
+
+
+calm_stats, gust_stats = spiral_statistics(result), spiral_statistics(result_gusts)
+print(f"\n{result.n_steps} steps ({result.n_steps * scenario.Ts:g} s of {scenario.n_steps * scenario.Ts:g} s)")
+print(f"{'':<36} {'calm (spiral_descent)':>22} {'gusts (spiral_descent_gusts)':>29}")
+for key in calm_stats:
+    print(f"{key:<36} {calm_stats[key]:22.3g} {gust_stats[key]:29.3g}")
+
+with plotting.style():
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    for r, label, alpha in ((result_gusts, "gusts", 0.8), (result, "calm", 1.0)):
+        ax1.plot(r.t, r.u[:, 0], **plotting.rotor_style(0, label=rf"$\Omega_0$, {label}", alpha=alpha,
+                                                      linestyle="-" if label == "calm" else ":"))
+        ax2.semilogy(r.t, r.J, **plotting.algorithm_style("iterated", label=rf"$\mathcal{{J}}(k)$, {label}",
+                                                        alpha=alpha, linestyle="-" if label == "calm" else ":"))
+    for ax in (ax1, ax2):
+        ax.axvspan(t_start + 2.0, t_touchdown - 2.0, color="0.9", zorder=0)
+        ax.set_xlabel("time $t$ [s]")
+        ax.legend(loc="upper right", fontsize=9)
+    ax1.set_ylabel(r"rotor speed $\Omega_0$ [rad/s]")
+    ax1.set_title("rotor 0, calm air and gusts (grey: while spiralling)")
+    ax2.set_title(r"$\mathcal{J}(k)$, calm air and gusts")
+    plt.show()
+
+# %% [markdown]
+# Measured over the whole maneuver (full mode; `docs/design.md`, decision 8):
+#
+# | | calm (`spiral_descent`) | 1 N gusts (`spiral_descent_gusts`) |
+# |---|---:|---:|
+# | rotor speed std while spiralling (17-53 s), largest rotor | 0.016 rad/s | 4.09 rad/s |
+# | $\mathcal J$ while spiralling, 5th / 50th / 95th percentile | 0.023 / 0.030 / 0.058 | 6.0 / 38 / 199 |
+# | median $\mathcal J$ on the ground (55-65 s) | 1.2e-3 | 53 |
+# | $\mathcal J$ at the end (65 s) | 5.6e-7 | 10 |
+# | heading error, RMS / max | 0.25 / 1.1 deg | 4.2 / 9.4 deg |
+# | RMS position error | 0.021 m | 0.189 m |
+#
+# **Takeaway.** The paper's observations on Fig. 4, inputs that stay constant while the vehicle spirals
+# and a cost that tends to zero on the ground, are what the controller does in calm air. In the gusts the
+# rotor speeds vary 250 times more while spiralling, $\mathcal J$ is about a thousand times larger and
+# does not fall on the ground (the model has no ground contact: the gusts keep pushing the vehicle, and
+# the controller keeps correcting), and the camera looks up to 9 deg off the centre. Neither result is
+# wrong; the windy one says what the calm one cannot: how much of the actuators' range a real spiral in
+# wind would use. In fast mode the flights stop at 20 s, 5 s into the spiral and long before touchdown (NaN above).
+
 # %%
 assert result.completed and result.fallback_count == 0
 assert np.all(result.J <= result.J0 * (1 + 1e-6) + 1e-8)                 # (15)
@@ -252,9 +341,17 @@ if on_spiral.any():
 if result.n_steps > touchdown:
     assert abs(result.x[touchdown, 2]) <= 0.05, "on the ground at touchdown"
 if settled.any():
-    assert u[settled].std(axis=0).max() < 0.5           # Sec. 5.2: the inputs stay nearly constant while spiralling
+    assert u[settled].std(axis=0).max() < 0.05          # Sec. 5.2: the inputs stay constant while spiralling (0.016 rad/s)
 if landed.any():
     assert result.J[landed].max() < 0.1 and result.J[-1] < 1e-4      # ... and J tends to zero on the ground
+assert result_gusts.completed and result_gusts.fallback_count == 0
+if settled.any():   # calm: constant inputs, a small steady cost (measured ratios 250 and 1260; fast mode 69 and 168)
+    assert gust_stats["rotor std while spiralling [rad/s]"] > 20 * calm_stats["rotor std while spiralling [rad/s]"]
+    assert gust_stats["J while spiralling, median"] > 30 * calm_stats["J while spiralling, median"]
+    assert calm_stats["heading error, max [deg]"] < 3.0
+if landed.any():
+    assert gust_stats["J on the ground, median"] > 1e3 * calm_stats["J on the ground, median"]
+assert gust_stats["RMS position error [m]"] > 3 * calm_stats["RMS position error [m]"]
 
 # %% [markdown]
 # ## Questions
@@ -268,5 +365,6 @@ if landed.any():
 #    than that of $n$. Find the reason in (24). The heading error and the error to the bearing of the
 #    centre differ for the same reason: when can the vehicle have $\psi = \psi^{\mathrm{ref}}$ and still
 #    not look at the centre? Which weights would you choose for this maneuver?
-# 4. Fly `spiral_descent_gusts(seed=0)`, the spiral in the 1 N gusts of Sec. 5.1. Which of the paper's
-#    observations about Fig. 4 (constant inputs, $\mathcal J \to 0$ on the ground) survive the wind?
+# 4. In the gusts the robust controller is designed for exactly the wind it meets (1 N), in calm air for
+#    1 N it never meets. Fly the calm spiral with `wind_bound=0.1` (or 0): which numbers of the table
+#    change, and why so little? What does the robust design cost when the air is calm?
