@@ -68,11 +68,11 @@ n_steps = settings.steps(scenario.n_steps, 80)      # 40 s, or 8 s in fast mode
 #
 # `compare` takes the algorithms by name (built from the scenario's $Q$, $R$ and wind bound), as
 # factories `f(model, scenario, horizon)`, or as controller instances, which fly at their own horizon.
-# Plain NMPC by name at $N = 3, 5, 10$, the iterated robust NMPC as an instance at $N = 3$:
+# Plain NMPC by name at $N = 3, 5, 10, 15, 20$, the iterated robust NMPC as an instance at $N = 3$:
 
 # %%
 fig5 = compare({"iterated": cm.IteratedRobustNMPC(model, Q, R, horizon=3, wind_bound=b), "plain": "plain"},
-               horizons=(3, 5, 10), n_steps=n_steps)
+               horizons=(3, 5, 10, 15, 20), n_steps=n_steps)
 print(fig5.format_table(title="Sec. 5.1, seed 0, warm start (16) read literally"))
 
 # %% [markdown]
@@ -92,7 +92,7 @@ display(fig5.plot(caption="Sec. 5.1 maneuver, seed-0 wind, warm start (16) read 
 # measured inside the controller; step 0 also compiles the problem and is left out.
 
 # %%
-configs = [("iterated", 3), ("plain", 3), ("plain", 5), ("plain", 10)]
+configs = [("iterated", 3), ("plain", 3), ("plain", 5), ("plain", 10), ("plain", 15), ("plain", 20)]
 runs = {(name, N): fig5.run(name, N=N) for name, N in configs}
 print(f"{'controller':<16} {'RMS n':>6} {'RMS e':>6} {'RMS h':>6} {'RMS |p|':>8} {'median':>9} {'p95':>9} "
       f"{'solves':>7} {'per solve':>9}")
@@ -125,15 +125,125 @@ with plotting.style():   # the same runs, one colour per horizon
     plt.show()
 
 # %% [markdown]
-# ## Reading the numbers
+# ## Reading the numbers: the horizon at which plain NMPC matches
 #
 # The paper's picture: at the same $N = 3$ plain NMPC tracks about four times worse than the iterated
 # robust NMPC, almost all of it in altitude (the axis of the thrust, see below); a longer horizon helps
-# it, and even $N = 10$ does not reach the iterated controller at $N = 3$. The iterated controller pays
-# with its passes: three solves per instant, each a little dearer than a plain solve at the same $N$ (its
-# cone programs are mostly settled by the QP-first screening, lesson 9, but each pass also computes the
-# tube). Here it costs about as much per step as plain NMPC at $N = 10$; the times depend on the machine
-# and its load, so compare ratios within one run.
+# it, "in order to obtain a similar response [...] we had to use the NMPC technique with a larger value of
+# $N$". How large? "Similar" needs a rule. The package's is `compare.equal_accuracy_ratio`: the smallest $N$
+# whose RMS position error is at most the reference's times $1 +$ `compare.EQUAL_ACCURACY_TOLERANCE`
+# (2 %: RMS errors of the same maneuver that differ by less move with the wind seed).
+
+# %%
+from contractive_mpc.compare import EQUAL_ACCURACY_TOLERANCE, equal_accuracy_ratio
+
+match = equal_accuracy_ratio(fig5, reference="iterated", reference_horizon=3, peer="plain")
+print(f"iterated robust NMPC, N = 3: RMS {match['reference_rms_m']:.3f} m; "
+      f"within {100 * EQUAL_ACCURACY_TOLERANCE:g} %: RMS <= {match['reference_rms_m'] * (1 + EQUAL_ACCURACY_TOLERANCE):.3f} m")
+for N, (rms_N, _) in match["peer_by_N"].items():
+    verdict = "matches" if rms_N <= match["reference_rms_m"] * (1 + EQUAL_ACCURACY_TOLERANCE) else ""
+    print(f"  plain NMPC, N = {N:2d}: RMS {rms_N:.3f} m, {rms_N / match['reference_rms_m']:.2f} x the iterated N = 3  {verdict}")
+print("smallest matching horizon of plain NMPC:", match["peer_N"])
+
+# %% [markdown]
+# Over the whole maneuver (full mode) plain NMPC flies 1.054, 0.800, 0.384, 0.173 and 0.204 m at
+# $N = 3, 5, 10, 15, 20$ against 0.236 m for the iterated controller at $N = 3$: $N = 10$ is still 1.6 times
+# worse, and $N = 15$ is the smallest horizon that matches (it is even better; $N = 20$ is a little worse
+# again, lesson 3 shows the same for the iterated controller and the full NLP). Fast mode flies the first
+# 8 s, the take-off and the climb, where the numbers differ. Whether that larger $N$ costs "more online
+# computational workload" is the next question; the step times of the table above come from runs flown one
+# after the other, on a machine whose load changes, so they are not the way to answer it.
+#
+# ## The cost per step, measured in lockstep
+#
+# To compare computation fairly, every controller must see the same machine: `lockstep` below flies
+# several closed loops of the same scenario *side by side*, one step of each in turn, and times each
+# `solve` with `time.process_time` (the CPU time of this process, which a loaded machine inflates much less
+# than the wall time). What a controller computes once per maneuver is done before the clock starts: the
+# terminal weights of every heading (`precompute`) and the compiled rollout Jacobians of each horizon
+# (`model.compile_rollouts`, `docs/design.md`, decision 13; otherwise a first run compiles them in a
+# background thread whose CPU time would be charged to the steps). The loop is that of `simulate`: the
+# disturbance estimate is the last measured wind (footnote 1).
+#
+# Besides plain NMPC at $N = 3$ and at the matching $N = 15$, it flies the robust tube NMPC of Cannon et al.
+# (reference [24] of the paper, `contractive_mpc.baselines.CannonTubeNMPC`), which Sec. 5.3 finds "three or
+# four times" more expensive than the iterated controller. Its module docstring lists what is implemented
+# and what is simplified (box tubes with a pre-stabilizing feedback, a cone per state and stage for the
+# linearization error, no terminal set, $N \le 4$).
+
+# %%
+import time
+
+from contractive_mpc.baselines import CannonTubeNMPC
+
+
+def lockstep(controllers, scenario, n_steps):
+    """Fly the controllers side by side, one step of each in turn; per controller: CPU ms per step
+    (step 0 left out: it compiles the problem), RMS position error [m], passes per instant, and the share
+    of the passes the QP settled (lesson 9: no cone constraint binds, the cone solver is not called)."""
+    Ts, horizons = scenario.Ts, {c.horizon for c in controllers.values()}
+    x_ref_all, _ = scenario.reference(Ts * np.arange(n_steps + max(horizons) + 1))
+    try:
+        model.compile_rollouts(sorted(horizons))
+    except cm.ContractiveMPCError as err:   # no compiler here: the virtual machine is timed instead
+        print("rollouts not compiled:", err)
+    for c in controllers.values():
+        c.precompute(x_ref_all)
+        c.reset()
+    x = {name: np.array(scenario.x0, dtype=float) for name in controllers}
+    log = {name: {"cpu": [], "error": [], "passes": [], "paths": [], "fallbacks": 0} for name in controllers}
+    for k in range(n_steps):
+        for name, c in controllers.items():
+            N = c.horizon
+            x_ref, u_ref = scenario.reference(k * Ts + Ts * np.arange(N + 1))   # the times exactly as simulate's
+            d = np.zeros((N, 3)) if k == 0 else np.tile(scenario.wind[k - 1], (N, 1))
+            start = time.process_time()
+            res = c.solve(x[name].copy(), x_ref, u_ref[:N], d)
+            log[name]["cpu"].append(time.process_time() - start)
+            log[name]["error"].append(np.linalg.norm(x[name][:3] - x_ref[0, :3]))
+            log[name]["passes"].append(res.iterations)
+            log[name]["fallbacks"] += bool(res.fallback)
+            log[name]["paths"].extend(res.iteration_paths or (res.path,))   # "qp" or "socp", per pass
+            x[name] = model.step(x[name], res.u[0], scenario.wind[k])
+    return {name: {"cpu_ms": 1e3 * np.median(entry["cpu"][1:]), "rms": np.sqrt(np.mean(np.square(entry["error"]))),
+                   "passes": np.mean(entry["passes"]), "qp_share": np.mean(np.array(entry["paths"]) == "qp"),
+                   "fallbacks": entry["fallbacks"]}
+            for name, entry in log.items()}
+
+
+lock_steps = settings.steps(scenario.n_steps, 40)   # 40 s, or the first 4 s in fast mode
+timed = lockstep({"iterated robust NMPC, N = 3": cm.IteratedRobustNMPC(model, Q, R, horizon=3, wind_bound=b),
+                  "Cannon et al., N = 3": CannonTubeNMPC(model, Q, R, horizon=3, wind_bound=b),
+                  "plain NMPC (14), N = 3": cm.PlainNMPC(model, Q, R, horizon=3),
+                  "plain NMPC (14), N = 15": cm.PlainNMPC(model, Q, R, horizon=15)}, scenario, lock_steps)
+reference_ms = timed["iterated robust NMPC, N = 3"]["cpu_ms"]
+print(f"{lock_steps} steps in lockstep, CPU time per step (median)")
+print(f"{'controller':<28} {'RMS |p|':>8} {'fallbacks':>9} {'passes':>7} {'settled by the QP':>18} {'CPU per step':>13} {'ratio':>6}")
+for name, row in timed.items():
+    print(f"{name:<28} {row['rms']:8.3f} {row['fallbacks']:9d} {row['passes']:7.2f} {row['qp_share']:18.0%} "
+          f"{row['cpu_ms']:10.2f} ms {row['cpu_ms'] / reference_ms:6.2f}")
+
+# %% [markdown]
+# Measured on the whole maneuver (400 steps, 2-core machine shared with other jobs; the ratios, not the
+# milliseconds, are what carries over to another machine; two lockstep runs gave ratios within 5 % of each
+# other):
+#
+# | controller | N | RMS error | passes per instant | passes settled by the QP | CPU ms per step | ratio to the iterated N = 3 |
+# |---|---:|---:|---:|---:|---:|---:|
+# | iterated robust NMPC (Algorithm 2) | 3 | 0.236 m | 3.00 | 81 % | 4.3 | 1 |
+# | Cannon et al. | 3 | 0.244 m | 4.00 | 0 % | 59 | 14 |
+# | plain NMPC (14) | 3 | 1.054 m | 1 | 100 % | 0.85 | 0.20 |
+# | plain NMPC (14) | 15 | 0.173 m | 1 | 100 % | 1.2 | 0.28 |
+#
+# Two of the paper's computational claims do not carry over to this implementation. Cannon et al.'s
+# algorithm is much more than "three or four times" dearer, and plain NMPC at the horizon that matches,
+# $N = 15$, is *cheaper* per step than the iterated controller at $N = 3$: one QP of 15 stages costs less
+# than three linearize-and-solve passes of 3 stages with their tubes. Question 4 asks why.
+#
+# A caution about the baseline: Cannon et al.'s controller as implemented here is fragile. With the reference
+# times of the loop written `Ts * (k + i)` instead of `k * Ts + Ts * i` (the same numbers up to the last bit)
+# it falls back 7 times by $t = 33$ s and then loses the flight (RMS 41 m); the loop above therefore computes
+# them exactly as `simulate` does, so that every run here is the run `simulate` flies.
 #
 # But *why* is plain NMPC at $N = 3$ so much worse? It has the same model, the same cost and the same
 # terminal weight. The difference is the last move of the warm start.
@@ -339,7 +449,13 @@ assert summary["hover", "plain"][1] < 1.5 and summary["hover", "iterated"][1] < 
 assert summary["paper", "iterated"][2] > 2.9 > summary["hover", "iterated"][2]          # the passes it needs
 thrust_row = {reading: np.abs(lin.B_u[-1][names.index("w")]) for reading, lin in lins.items()}
 assert thrust_row["paper"].max() < 1e-3 * thrust_row["hover"].min()             # no thrust on the last move
-assert median["iterated", 3] > median["plain", 3]                               # iterating costs
+assert match["peer_N"] is not None and match["peer_N"] > 3                    # plain NMPC needs a longer horizon
+if n_steps == scenario.n_steps:                                                   # the whole maneuver: N = 15 (0.173 m)
+    assert match["peer_N"] == 15
+cpu = {name: row["cpu_ms"] for name, row in timed.items()}                        # orderings that no load can flip:
+assert cpu["Cannon et al., N = 3"] > 2 * cpu["iterated robust NMPC, N = 3"]        # a cone program at each of 4 passes
+assert cpu["iterated robust NMPC, N = 3"] > cpu["plain NMPC (14), N = 3"]          # 3 passes against 1 of the same size
+assert all(row["rms"] < 1.5 and row["fallbacks"] == 0 for row in timed.values())
 assert all(r.completed and r.fallback_count == 0 for r in (explored["iterated"], explored["plain"]))
 
 # %% [markdown]
@@ -353,3 +469,9 @@ assert all(r.completed and r.fallback_count == 0 for r in (explored["iterated"],
 # 3. Remark 2 argues that guaranteed stability lets $N$ shrink. Run plain and iterated robust NMPC at
 #    $N = 2$ under both readings with the controls. With $N = 2$ and the paper's reading, how many moves
 #    does plain NMPC really decide?
+# 4. Why do the paper's computational claims not carry over here? Read the column "settled by the QP" of
+#    the lockstep table with lesson 9's QP-first screening: a pass whose QP optimum satisfies every cone
+#    constraint is settled without the cone solver. How often does that happen for the iterated controller,
+#    and for Cannon et al., whose cones bound the linearization error of the tube at every state and
+#    stage? What would have to be true of the paper's implementation for its "three or four times" to
+#    hold, and for plain NMPC at $N = 15$ to cost more than the iterated controller at $N = 3$?
