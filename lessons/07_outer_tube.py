@@ -30,8 +30,9 @@
 #
 # where $r$ bounds $|R_1|$ with a sampled supremum of the Hessians of $F$ over the flight envelope
 # (`RemainderBound` in `contractive_mpc/linearization.py`), and $\rho_d = b + |\hat d|$ since the true
-# wind is anywhere in $[-b, b]$ with $b = 1$ N. Here we test the claim: simulate the nonlinear plant
-# under many random admissible winds and count how many trajectories leave the tube.
+# wind is anywhere in $[-b, b]$ with $b = 1$ N. Here we test the claim: push the nonlinear plant through
+# every corner of the wind box and through random admissible winds, at one state and then along the closed
+# loops of the paper's controller on both maneuvers, and count how many trajectories leave the tube.
 
 # %%
 import warnings
@@ -140,34 +141,53 @@ else:
 # </details>
 
 # %% [markdown]
-# ## Monte Carlo
+# ## Monte Carlo at this state
 #
-# 200 winds drawn uniformly in the box $[-b, b]^{3}$ at every stage, and 200 drawn at its vertices
-# ($\pm b$ in each component, the extreme gusts), each pushed through the nonlinear map $F$ with
-# `model.rollout` under the same inputs.
+# Which winds should a test of an outer bound draw? The deviation from the centre is, to first order,
+# $|B_d|$ times the wind error, largest where every component of the wind sits at a bound: the *corners*
+# of the box $[-b, b]^{3N}$, $2^{3N} = 512$ wind sequences at $N = 3$. All of them, plus 100 winds drawn
+# uniformly in the box, each pushed through the nonlinear map $F$ under the same inputs. `model.jacobians`
+# evaluates $F$ (and its Jacobians, unused here) at a whole batch of points in one call; it gives
+# `model.step`'s values bit for bit, checked below on a few draws with `model.rollout`.
 
 # %%
+import itertools
+
+
+def admissible_winds(bound, N, n_uniform, rng):
+    """Every corner sequence of the box |d_j| <= bound (j = 0..N-1), then uniform draws; shape (draws, N, 3)."""
+    corners = bound * np.array(list(itertools.product((-1.0, 1.0), repeat=3 * N))).reshape(-1, N, 3)
+    return np.concatenate([corners, rng.uniform(-bound, bound, size=(n_uniform, N, 3))])
+
+
+def rollouts(x0, u, winds):
+    """The nonlinear trajectories from x0 under the inputs u for every wind sequence, shape (draws, N + 1, nx)."""
+    M, N = winds.shape[0], u.shape[0]
+    out = np.empty((M, N + 1, model.nx))
+    out[:, 0] = x0
+    for i in range(N):
+        out[:, i + 1] = model.jacobians(out[:, i], np.tile(u[i], (M, 1)), winds[:, i])[0]
+    return out
+
+
 rng = np.random.default_rng(0)
-n_mc = 200
-winds = {
-    "uniform": rng.uniform(-b, b, size=(n_mc, N, 3)),
-    "vertices": b * rng.choice([-1.0, 1.0], size=(n_mc, N, 3)),
-}
-deviation, contained = {}, {}
-for kind, ws in winds.items():
-    trajs = np.array([model.rollout(x_k, plan.u, w) for w in ws])      # (n_mc, N + 1, nx)
-    deviation[kind] = trajs - lin.x
-    contained[kind] = np.all(np.abs(deviation[kind]) <= width + 1e-12, axis=(1, 2))
-    in_envelope = np.mean([ctrl.remainder.contains(t[:-1], plan.u, w) for t, w in zip(trajs, ws, strict=True)])
-    print(f"{kind:>8}: {contained[kind].mean():.1%} of the trajectories inside the tube, "
-          f"{in_envelope:.0%} inside the envelope of the remainder bound")
+n_uniform = 100
+winds = admissible_winds(b, N, n_uniform, rng)
+trajs = rollouts(x_k, plan.u, winds)
+for j in rng.choice(len(winds), 5, replace=False):
+    assert np.array_equal(trajs[j], model.rollout(x_k, plan.u, winds[j]))   # the batch is model.rollout
+n_corners = 2 ** (3 * N)
+deviation = {"uniform": trajs[n_corners:] - lin.x, "corners": trajs[:n_corners] - lin.x}
+contained = {kind: np.all(np.abs(dev) <= width, axis=(1, 2)) for kind, dev in deviation.items()}   # no tolerance
+for kind in deviation:
+    print(f"{kind:>8}: {contained[kind].sum()} of {len(contained[kind])} trajectories inside the tube")
 worst = np.max(np.abs(np.concatenate(list(deviation.values()))), axis=0)
 with np.errstate(invalid="ignore", divide="ignore"):
     tightness = np.where(width > 0, worst / width, np.nan)
 print("largest |deviation| / half-width per state (i = 1..N):")
-print("  " + "".join(f"{names[j]:>7}" for j in moving))
+print("  " + "".join(f"{names[j]:>9}" for j in moving))
 for i in range(1, N + 1):
-    print(f"{i} " + "".join(f"{tightness[i, j]:7.3f}" for j in moving))
+    print(f"{i} " + "".join(f"{tightness[i, j]:9.6f}" for j in moving))
 
 # %%
 from matplotlib.collections import LineCollection
@@ -186,21 +206,85 @@ with plotting.style():
     for ax, (j, label) in zip(axes.ravel(), panels, strict=True):
         ax.fill_between(t_pred, -width[:, j], width[:, j], color=plotting.ALGORITHM_COLORS["tube"],
                         alpha=0.25, label="outer tube")
-        for kind, color in (("uniform", "0.45"), ("vertices", "black")):
+        for kind, color in (("uniform", "0.45"), ("corners", "black")):
             draw_bundle(ax, t_pred, deviation[kind][:, :, j], color=color, linewidth=0.4, alpha=0.4)
         unit = "m" if j < 3 else "m/s"
-        ax.set_title(f"{label}: deviation from $x^r$ [{unit}]", fontsize=11)
+        ax.set_title(f"{label}: deviation from the centre [{unit}]", fontsize=11)
     for ax in axes[1]:
         ax.set_xlabel("time $t$ [s]")
     axes[0, 0].legend(loc="upper left", fontsize=9)
-    fig.suptitle(f"outer tube and {2 * n_mc} nonlinear trajectories (grey: uniform winds, black: vertices)")
+    fig.suptitle(f"outer tube and {len(winds)} nonlinear trajectories (black: the {n_corners} corners, grey: uniform winds)")
     plt.show()
+
+# %% [markdown]
+# ## Monte Carlo along the closed loops
+#
+# One state proves little. `tests/test_tube_containment.py` tests the tube the paper's controller reports,
+# in closed loop, on both maneuvers: the iterated robust NMPC at $N = 3$ of the package's figures
+# (`figures.closed_loop`, cached per process), at 20 states spread from the first move to the ground,
+# with the whole sequence $\mathbf u^*_k$ it chose there (`figures.applied_sequences`: the log keeps only
+# its first move) and the tube it reported (`result.tube_lower[k]`, `tube_upper[k]`). For the windless
+# spiral of Sec. 5.2 the admissible set is the robust design bound, 1 N: the tube the controller reports
+# there is the one for that set, and calm air is one of its members. Fast mode takes 5 states of the
+# figures' 60-step runs. Every draw is checked with no tolerance.
+#
+# Tightness is measured per draw by its *worst ratio* $\max |x - \text{centre}| / w$ over the states and
+# stages of non-zero width: 1 means the draw touches the tube somewhere.
+
+# %%
+from contractive_mpc import figures
+from contractive_mpc.scenarios import SCENARIOS
+
+ROTATION = slice(6, 12)   # phi, theta, psi, p, q, r of (43)
+n_states = settings.steps(20, 5)
+mc = {}
+for maneuver in ("climb_forward_land", "spiral_descent"):
+    loop = figures.closed_loop(maneuver)                 # iterated robust NMPC, N = 3, the figures' run
+    plans = figures.applied_sequences(maneuver)
+    bound = SCENARIOS[maneuver](figures.SEED).wind_bound  # 1 N for both (the design bound for the spiral)
+    draws_rng = np.random.default_rng(20240610)
+    states = np.linspace(1, loop.n_steps - 1, n_states).astype(int)
+    x_true = np.array([rollouts(loop.x[s], plans[s], admissible_winds(bound, loop.horizon, n_uniform, draws_rng))
+                       for s in states])                 # (states, draws, N + 1, nx)
+    lo, hi = loop.tube_lower[states][:, None], loop.tube_upper[states][:, None]
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    ratio = np.where(half > 0, np.abs(x_true - centre) / np.where(half > 0, half, 1.0), 0.0)
+    corners_N = 2 ** (3 * loop.horizon)
+    mc[maneuver] = {
+        "draws": x_true.shape[0] * x_true.shape[1],
+        "outside": int(np.sum(~np.all((x_true >= lo) & (x_true <= hi), axis=(2, 3)))),
+        "stage 1": float(ratio[:, :, 1].max()),
+        "median uniform": float(np.median(ratio.max(axis=(2, 3))[:, corners_N:])),
+        "rotation width": float(np.max(hi[..., ROTATION] - lo[..., ROTATION])),
+        "rotation exact": bool(np.all(x_true[..., ROTATION] == lo[..., ROTATION])),
+    }
+    print(f"{maneuver}: {len(states)} states of {loop.n_steps}, {mc[maneuver]['draws']} draws, "
+          f"{mc[maneuver]['outside']} outside the reported tube")
+    print(f"   worst ratio at stage 1: 1 - {1 - mc[maneuver]['stage 1']:.1e}; median worst ratio of the uniform "
+          f"draws {mc[maneuver]['median uniform']:.2f}")
+    print(f"   rotation states: largest width {mc[maneuver]['rotation width']:g}, true states equal to the centre "
+          f"bit for bit: {mc[maneuver]['rotation exact']}")
+
+# %% [markdown]
+# Measured with 20 states per maneuver (full mode): none of the 12 240 draws of either maneuver leaves
+# the tube. It is tight. At stage 1 the deviation is $B_{d,0}(d_0 - \hat d_0)$ plus a second-order
+# remainder, so a corner wind reaches the width up to the remainder bound: a worst ratio of
+# $1 - 1.8 \cdot 10^{-7}$ (Sec. 5.1) and $1 - 1.7 \cdot 10^{-7}$ (Sec. 5.2) at these states, $1 - 1.6 \cdot 10^{-7}$
+# at the tightest state of the runs; that remainder bound is also the margin that keeps the draw inside,
+# far above rounding, so no floating-point tolerance is needed. The median worst ratio of the uniform draws
+# is 0.73 on Sec. 5.1 and 0.80 on Sec. 5.2 here (0.74 and 0.80 over every state of the runs,
+# `docs/design.md`, decision 9): a tube inflated by half again would fall to about 0.5. The
+# rotation rows are exact: width 0, and the true attitude and rates equal the centre bit for bit. The wind
+# is a force at the centre of gravity (decision 4): it enters the translational rows of (45) only, and
+# under fixed inputs the rows of $\phi, \theta, \psi, p, q, r$ depend on the attitude, the rates and the
+# rotor speeds alone, so every wind gives the same attitude trajectory, computed by the same arithmetic.
 
 # %% [markdown]
 # ## A longer horizon
 #
 # The recursion has no horizon limit. Over 10 steps the remainder term, quadratic in $w$, starts to
-# matter; does the tube still contain the trajectories?
+# matter; does the tube still contain the trajectories? And does it stay where its remainder bound
+# holds?
 
 # %%
 N10 = 10
@@ -210,10 +294,21 @@ d_hat10 = np.tile(run.wind[k - 1], (N10, 1))
 plan10 = ctrl10.solve(x_k, x_ref10, u_ref10[:N10], d_hat10)
 lin10 = cm.linearize_rollout(model, x_k, plan10.u, d_hat10)
 width10 = ctrl10.tube(lin10)
-ws10 = b * rng.choice([-1.0, 1.0], size=(n_mc, N10, 3))
-dev10 = np.array([model.rollout(x_k, plan10.u, w) for w in ws10]) - lin10.x
-contained10 = np.all(np.abs(dev10) <= width10 + 1e-12, axis=(1, 2))
-print(f"N = 10: {contained10.mean():.1%} inside; final half-widths n, e, h = {width10[-1, :3].round(3)} m")
+ws10 = b * rng.choice([-1.0, 1.0], size=(200, N10, 3))   # 200 of the 2^30 corners
+dev10 = rollouts(x_k, plan10.u, ws10) - lin10.x
+contained10 = np.all(np.abs(dev10) <= width10, axis=(1, 2))
+print(f"N = 10: {contained10.mean():.1%} of {len(ws10)} corner winds inside; final half-widths n, e, h = "
+      f"{width10[-1, :3].round(3)} m")
+
+# Where the remainder bound holds: the envelope it was sampled over (velocities, attitude, rates; positions and
+# yaw do not enter the Hessians). How far does the tube reach into it, as a share of each range?
+env_upper = model.model.state_envelope[1]
+env = model.model.envelope_states
+for label, lin_, w_ in (("N = 3", lin, width), ("N = 10", lin10, width10)):
+    reach = (np.abs(lin_.x) + w_)[:, env].max(axis=0) / env_upper[env]
+    j = int(np.argmax(reach))
+    print(f"{label}: the tube reaches {reach[j]:.2f} of the envelope's range in {np.array(names)[env][j]} "
+          f"(|{np.array(names)[env][j]}| <= {env_upper[env][j]:g})")
 
 t10 = (k + np.arange(N10 + 1)) * scenario.Ts
 with plotting.style():
@@ -224,6 +319,17 @@ with plotting.style():
         ax.set_title(f"{label}: deviation from $x^r$ [m], N = 10", fontsize=11)
         ax.set_xlabel("time $t$ [s]")
     plt.show()
+
+# %% [markdown]
+# The tube contains these draws too, but at $N = 10$ the guarantee is gone. The remainder bound $r$ is a
+# supremum of the Hessians sampled over the flight envelope (`model.model.state_envelope`: $|u|, |v|, |w|
+# \le 3$ m/s, $|\phi|, |\theta| \le 0.5$ rad, rates $\le 2$ rad/s, with the inputs in $\mathcal U$ and
+# $|d| \le b$). At $N = 3$ the whole tube lies well inside it; over 10 steps its velocity widths grow until the
+# tube leaves it: along the closed loop of the iterated controller at $N = 10$ (Sec. 5.1) the tube reaches
+# 1.2 times the envelope's 3 m/s in $w$ (at $N = 20$, 4.9 times; at $N = 3$ and $5$ it stays within 35 % and
+# 50 % of every velocity range). There $r$ is extrapolated beyond the points it was sampled at, and the tube
+# is no longer a guaranteed outer bound, however many draws it happens to contain (`docs/design.md`,
+# decision 9).
 
 # %% [markdown]
 # ## The decision documented in `tube.py`: the tube bounds the disturbance, not the decision
@@ -340,8 +446,13 @@ for control in controls.values():
 display(widgets.VBox([*controls.values(), explore_output]))
 
 # %%
-for kind in winds:
+for kind in deviation:
     assert contained[kind].all(), f"{kind}: {np.count_nonzero(~contained[kind])} trajectories left the tube"
+for maneuver, row in mc.items():                           # the closed loops: every draw inside, no tolerance
+    assert row["outside"] == 0, (maneuver, row)
+    assert 1 - 1e-4 <= row["stage 1"] <= 1.0, (maneuver, row)    # tight at stage 1 (1 - 1.8e-7, 1 - 1.7e-7 measured)
+    assert 0.6 <= row["median uniform"] <= 0.95, (maneuver, row)  # 0.73 and 0.80 measured (fast mode: 0.74, 0.78)
+    assert row["rotation width"] == 0.0 and row["rotation exact"], (maneuver, row)
 assert contained10.all()
 assert plan.status in ("optimal", "optimal_inaccurate") and not plan.fallback
 assert explored[0].all() and not explored[1].fallback                  # the explorer's default setting
@@ -349,10 +460,12 @@ assert explored[0].all() and not explored[1].fallback                  # the exp
 # %% [markdown]
 # ## Questions
 #
-# 1. The positions and velocities of the tube are nearly tight (ratios close to 1) at $i = 1$ and
-#    looser later. Why is the first step tight? (Hint: how does $e_1$ depend on the wind?)
-# 2. The attitude rows of the tube are zero. Is that right for this model, in which the wind is a
-#    force at the centre of gravity? What would change with a wind *torque*?
+# 1. The worst ratio at stage 1 is $1 - 1.6 \cdot 10^{-7}$, not 1. Where do the $1.6 \cdot 10^{-7}$ come from,
+#    and what would the Monte Carlo find if the recursion dropped the remainder term $r$ (try it on the
+#    state above: the exercise's wrong answer is that tube's first step)?
+# 2. The rotation rows are exact because the wind is a force at the centre of gravity. What would change
+#    with a wind *torque* (a gust that hits one rotor harder than the others), and which rows of (45) would
+#    then get a width, at which stage first?
 # 3. The remainder bound is a sampled supremum over an envelope (`model.model.state_envelope`). What
 #    happens to the guarantee when a trajectory leaves the envelope, and how would you detect it in a
 #    controller?
