@@ -201,6 +201,142 @@ else:
 # and for (22) another tube), so the convex-combination argument of Appendix C, which compares
 # points of one problem, does not order them.
 
+# %% [markdown]
+# ## Both bounds in closed loop (`docs/design.md`, decision 10)
+#
+# Three states say little about a rule that acts at every pass of every instant. Both maneuvers, each
+# reading of the warm start (16) (lesson 5) and each reading of the bounds: eight closed loops of the
+# iterated robust NMPC at $N = 3$. The four loops of a maneuver are flown in lockstep, one step of each in
+# turn (lesson 5), so that their CPU times per step (`time.process_time` around `solve`) see the same
+# machine load. Per step a `SolveResult` says how many passes were *attempted* (`iteration_paths`, one
+# path per pass) and how many gave a point and were *accepted* (`iteration_costs`); a later pass that was
+# attempted and not accepted was infeasible or failed, and the loop kept the last accepted iterate.
+
+# %%
+import time
+
+from contractive_mpc.algorithms.plain import ACTIVE_DUAL_TOL
+from contractive_mpc.scenarios import spiral_descent
+
+
+def lockstep_passes(scenario, variants, n_steps):
+    """Fly IteratedRobustNMPC(**options) for each variant side by side; the per-step numbers of each."""
+    Ts, N = scenario.Ts, 3
+    ctrls = {v: cm.IteratedRobustNMPC(model, scenario.Q, scenario.R, horizon=N, wind_bound=scenario.wind_bound,
+                                      warm_start=v[0], bounds=v[1]) for v in variants}
+    try:
+        model.compile_rollouts(N)                              # before the clock (lesson 5)
+    except cm.ContractiveMPCError as err:                      # no compiler: the virtual machine is timed
+        print("rollouts not compiled:", err)
+    x_ref_all, _ = scenario.reference(Ts * np.arange(n_steps + N + 1))
+    for c in ctrls.values():
+        c.precompute(x_ref_all)
+        c.reset()
+    x = {v: np.array(scenario.x0, dtype=float) for v in variants}
+    log = {v: [] for v in variants}
+    for k in range(n_steps):
+        x_ref, u_ref = scenario.reference(k * Ts + Ts * np.arange(N + 1))   # as simulate does
+        d = np.zeros((N, 3)) if k == 0 else np.tile(scenario.wind[k - 1], (N, 1))
+        for v, c in ctrls.items():
+            start = time.process_time()
+            res = c.solve(x[v].copy(), x_ref, u_ref[:N], d)
+            cpu = time.process_time() - start
+            dual_15, dual_21 = c.dual("(15)"), c.dual("(21)")                  # of the last pass solved
+            log[v].append({"cpu": cpu, "error": np.linalg.norm(x[v][:3] - x_ref[0, :3]), "passes": res.iterations,
+                           "attempted": len(res.iteration_paths), "accepted": len(res.iteration_costs),
+                           "fallback": res.fallback, "J": res.J, "J0": res.J0, "J_bound": res.J_bound,
+                           "active": res.active,
+                           "dual_15": np.nan if dual_15 is None else dual_15,
+                           "dual_21": np.nan if dual_21 is None else dual_21})
+            x[v] = model.step(x[v], res.u[0], scenario.wind[k])
+    return log
+
+
+variants = [(w, bnd) for w in ("paper", "hover") for bnd in ("previous_pass", "instant")]
+maneuvers = {"Sec. 5.1": scenario, "Sec. 5.2": spiral_descent(seed=0)}
+closed = {}
+for label, sc in maneuvers.items():
+    flown = lockstep_passes(sc, variants, settings.steps(sc.n_steps, 80))   # 40 s and 65 s, or 8 s in fast mode
+    for v, rows in flown.items():
+        closed[label, *v] = rows
+
+print(f"{'maneuver':<9} {'warm start':<11} {'bounds':<14} {'RMS |p|':>8} {'passes':>7} {'later':>6} {'infeasible':>10} "
+      f"{'(15) active':>11} {'max dual (15)':>13} {'(21) active':>11} {'J > J0(k)':>9} {'CPU/step':>9}")
+table = {}
+for (label, warm, bnd), rows in closed.items():
+    col = {key: np.array([r[key] for r in rows]) for key in rows[0] if key != "active"}
+    table[label, warm, bnd] = row = {
+        "rms": np.sqrt(np.mean(col["error"] ** 2)), "passes": col["passes"].mean(),
+        "later": int(np.sum(np.maximum(col["attempted"] - 1, 0))),
+        "infeasible": int(np.sum(np.where(col["fallback"], 0, col["attempted"] - col["accepted"]))),
+        "active_21": sum("(21)" in r["active"] for r in rows), "active_15": sum("(15)" in r["active"] for r in rows),
+        "only_15": sum("(15)" in r["active"] and "(21)" not in r["active"] for r in rows),
+        "above_J0": int(np.sum(col["J"] > col["J0"] * (1 + 1e-9))), "cpu_ms": 1e3 * np.median(col["cpu"][1:]),
+        "max_dual_15": np.nanmax(col["dual_15"]),
+        "min_dual_21_active": min((r["dual_21"] for r in rows if "(21)" in r["active"]), default=np.nan),
+        "margins_15_active": np.array([(r["J_bound"] - r["J"]) / r["J_bound"] for r in rows if "(15)" in r["active"]]),
+        "fallbacks": int(col["fallback"].sum()),
+    }
+    print(f"{label:<9} {warm:<11} {bnd:<14} {row['rms']:8.4f} {row['passes']:7.2f} {row['later']:6d} "
+          f"{row['infeasible']:10d} {row['active_15']:11d} {row['max_dual_15']:13.1e} {row['active_21']:11d} "
+          f"{row['above_J0']:9d} {row['cpu_ms']:6.2f} ms")
+print(f"\n(15) at the accepted pass, against ACTIVE_DUAL_TOL = {ACTIVE_DUAL_TOL:g}:")
+for (label, warm, bnd), row in table.items():
+    if row["active_15"]:
+        print(f"  {label}, {warm}, {bnd}: flagged at {row['active_15']} steps, multiplier up to {row['max_dual_15']:.2g}, "
+              f"relative margin (J_bound - J) / J_bound there: median {np.median(row['margins_15_active']):.1e}, "
+              f"below 1e-5 at {np.sum(row['margins_15_active'] < 1e-5)} steps; {row['only_15']} of the steps without (21)")
+    else:
+        print(f"  {label}, {warm}, {bnd}: never flagged, largest multiplier {row['max_dual_15']:.1e}")
+print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previous_pass: "
+      f"{table['Sec. 5.1', 'paper', 'previous_pass']['min_dual_21_active']:.1e}")
+
+# %% [markdown]
+# Measured over the whole maneuvers (full mode; CPU times from the same machine as lesson 5's, shared with
+# other jobs, so read them as ratios within a maneuver):
+#
+# | maneuver, warm start | bounds | RMS error | passes per instant | later passes | infeasible later passes | (15) active | (21) active | CPU ms per step |
+# |---|---|---:|---:|---:|---:|---:|---:|---:|
+# | Sec. 5.1, `"paper"` | `"previous_pass"` | 0.236 m | 3.00 | 800 | 0 | 0 | 227 | 4.2 |
+# | Sec. 5.1, `"paper"` | `"instant"` | 0.244 m | 3.00 | 800 | 0 | 0 | 0 | 1.9 |
+# | Sec. 5.1, `"hover"` | `"previous_pass"` | 0.243 m | 2.21 | 484 | 0 | 118 | 205 | 4.0 |
+# | Sec. 5.1, `"hover"` | `"instant"` | 0.242 m | 2.24 | 508 | 11 | 0 | 26 | 1.5 |
+# | Sec. 5.2, `"paper"` | `"previous_pass"` | 0.0207 m | 3.00 | 1300 | 0 | 0 | 46 | 2.2 |
+# | Sec. 5.2, `"paper"` | `"instant"` | 0.0219 m | 3.00 | 1300 | 0 | 0 | 0 | 2.0 |
+# | Sec. 5.2, `"hover"` | `"previous_pass"` | 0.0219 m | 1.17 | 113 | 0 | 56 | 23 | 1.0 |
+# | Sec. 5.2, `"hover"` | `"instant"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 0 | 1.0 |
+#
+# No run has $\mathcal J$ above $\mathcal J_0(k)$ of (16) at any step. What the table says:
+#
+# - **Under the paper's reading, `"instant"` bounds nothing.** $\mathcal J_0(k)$ is hundreds of times $\mathcal J$
+#   (lesson 5), so at every pass (15) and (21) have room to spare: `"instant"` is then problem (14) at every
+#   pass, settled by the QP, cheaper, and no pass is infeasible.
+# - **Under the hover reading the fixed bound binds, and then it breaks.** $\mathcal J_0(k)$ is just above
+#   $\mathcal J$; a later pass, linearized along $\mathbf u^{*,q-1}$ and not along $\mathbf u^0$, may find no point under
+#   the old bound: 11 later passes of Sec. 5.1 are infeasible, and the loop applies the last accepted iterate.
+# - **`"previous_pass"` never leaves a pass infeasible**, in any of the eight runs: $\tilde{\mathbf u} = 0$ attains
+#   its bounds at every pass, which is the proof of Theorem 3 ((41)-(42)). And its bounds do work: under the
+#   paper's reading (21) binds at the accepted pass at 227 of the 400 steps of Sec. 5.1 (46 of the 650 of Sec.
+#   5.2). That costs CPU time where it binds (the cone solver instead of the QP alone, lesson 9: about twice
+#   the time per step on Sec. 5.1, a few percent on the calm spiral) and buys a little tracking (4 % on
+#   Sec. 5.1, 5 % on Sec. 5.2).
+# - **(15) never binds under the paper's reading**, with either bound. Where (21) binds, the interior-point
+#   solver leaves a multiplier on (15) of at most $8.7 \cdot 10^{-5}$ (Sec. 5.1; $7.9 \cdot 10^{-5}$ on Sec. 5.2), a
+#   residue of its stopping tolerance while (15) keeps a relative margin of $4 \cdot 10^{-4}$ or more; (21)'s
+#   multipliers where it binds on Sec. 5.1 are $1.1 \cdot 10^{-3}$ and more. `ACTIVE_DUAL_TOL` $= 10^{-4}$
+#   (`algorithms.plain`) lies between the two, so the log never counts (15) active there (lesson 6 reads the
+#   margins). Under the hover reading with `"previous_pass"` it is another matter: the previous pass's cost is
+#   a tight bound, and (15) really binds. The log flags it at 118 steps of Sec. 5.1 and 56 of Sec. 5.2, with
+#   multipliers up to 1.3 and 25 (not a residue) and a relative margin below $10^{-5}$ at 81 and 55 of them;
+#   on Sec. 5.1 nearly always together with (21) (2 steps without it), on the spiral mostly alone (38 of 56).
+#   The flag is a threshold on a multiplier, so near $10^{-4}$ it is a judgement: read it with the margin.
+#
+# **Why `"previous_pass"` is the default.** It is the bound of the proof of Theorem 3, the only one of the two
+# with which no later pass can be infeasible whatever the warm start, and with it each pass costs at most what
+# the previous pass's sequence costs on its nonlinear prediction, so the loop "can be stopped at any time"
+# (Sec. 4) with the last pass no worse than the one before. Its price is CPU time where its cones bind; with
+# the paper's $\mathcal J_0(k)$, `"instant"` is cheaper only because it constrains nothing.
+
 # %%
 for (case, name), res in results.items():
     costs, steps = np.array(res.iteration_costs), np.array(res.iteration_steps)
@@ -209,6 +345,21 @@ for (case, name), res in results.items():
     assert res.J <= res.J_bound * (1 + 1e-6) + 1e-8, (case, name)         # ... and of the accepted pass
     if name == "plain":                                                   # successive linearization converges
         assert steps[-1] < 1e-2 * steps[0], (case, steps)
+for (label, warm, bnd), row in table.items():
+    assert row["fallbacks"] == 0 and row["above_J0"] == 0, (label, warm, bnd)   # J <= J0(k) of (16) throughout
+    if warm == "paper":                                                 # (15) never binds under the paper's J0
+        assert row["active_15"] == 0 and row["max_dual_15"] < ACTIVE_DUAL_TOL, (label, bnd)
+    if bnd == "previous_pass":
+        assert row["infeasible"] == 0, (label, warm)                    # Theorem 3's bound: no later pass infeasible
+        if warm == "hover":                                             # the previous pass's cost is tight: (15) binds
+            assert row["max_dual_15"] > 1e-2, label                     # 1.3 and 25 measured, 100 x the residue
+    elif warm == "paper":
+        assert row["active_21"] == 0 and row["infeasible"] == 0, label  # the paper's J0(k) bounds nothing
+assert table["Sec. 5.1", "paper", "previous_pass"]["min_dual_21_active"] > 1e-3   # (21) binds (>= 1.1e-3 measured)
+assert table["Sec. 5.1", "paper", "previous_pass"]["active_21"] > 0       # ... while the previous pass's cost does
+assert table["Sec. 5.1", "paper", "previous_pass"]["passes"] > 2.9 > table["Sec. 5.1", "hover", "previous_pass"]["passes"]
+if len(closed["Sec. 5.1", "hover", "instant"]) == scenario.n_steps:     # the whole maneuver: 11 measured
+    assert table["Sec. 5.1", "hover", "instant"]["infeasible"] > 0
 
 # %% [markdown]
 # ## Questions
