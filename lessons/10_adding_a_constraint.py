@@ -335,10 +335,12 @@ for label, soft in (("hard", None), ("soft, w = 1e3", 1e3)):
 
 # %% [markdown]
 # With the bound of section 2 (0.1 rad, the paper's reading) the iterated controller never fell back, and
-# the count of instants with (21) active, printed there, changed little: the roll bound is active at a few
-# dozen instants around the strong east gusts, (21) at most instants (at the accepted pass) either way.
-# (15) does not bind in either run; the log flags it at some instants, with margins of $10^{-4}$ and
-# more, a residue of the solver's tolerance that lesson 6 takes apart.
+# the count of instants with (21) active, printed there, changed little: over the whole maneuver the roll
+# bound is active at 17 instants around the strong east gusts, (21) at more than half of them (227 of 400
+# without the bound, 225 with it, at the accepted pass). (15) does not bind in either run: its relative
+# margin stays at $7 \cdot 10^{-5}$ or more. Without the roll bound the log never flags it; with it, once, with
+# a multiplier of $1.3 \cdot 10^{-4}$, just above `ACTIVE_DUAL_TOL` $= 10^{-4}$: a residue of the solver's
+# tolerance that lesson 6 takes apart.
 #
 # ## 5. A constraint that needs a cone, and the problem as math
 #
