@@ -252,7 +252,7 @@ else:
 # the bearing of the centre) from 2 s after the start to touchdown, *on the ground* from touchdown to the end.
 
 # %%
-from contractive_mpc import figures              # figures.heading_error: the angle to the bearing of the centre
+from contractive_mpc import figures  # figures.heading_error: the angle to the bearing of the centre
 from contractive_mpc.scenarios import SCENARIOS
 
 gusts = SCENARIOS["spiral_descent_gusts"](seed=0)

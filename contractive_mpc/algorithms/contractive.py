@@ -69,6 +69,9 @@ class ContractiveNMPC(PlainNMPC):
     def _bound_roots(self) -> dict[str, cp.Parameter]:
         return {**super()._bound_roots(), "(15)": self.sqrt_J0}
 
+    def _bound_norms(self) -> dict:
+        return {**super()._bound_norms(), "(15)": lambda: float(np.sqrt(self._cost_value()))}
+
     def _math(self) -> list[tuple[str, str, str]]:
         return super()._math() + [
             ("(15)", r"\mathcal J(k) \le \mathcal J_0(k) \iff \|r\|_2 \le \sqrt{\mathcal J_0(k)},\quad "

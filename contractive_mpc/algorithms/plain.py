@@ -66,11 +66,14 @@ DENSE_QP_LIMIT = 652
 # "optimal_inaccurate" solution is verified feasible and applied; see PlainNMPC._accept.
 FEASIBILITY_TOL = 1e-6
 
-# A dual value above this (the multiplier is dimensionless for (15) and (21)) marks a
-# constraint active. Measured on the iterated controller over Sec. 5.1 (Clarabel at 1e-7): where
-# (21) binds (relative margin <= 1.8e-6, 227 steps) its multiplier is 1.1e-3 to 0.25; (15) never
-# binds there (margin >= 4e-4) yet the interior point leaves it up to 8.7e-5 when (21) binds.
+# A constraint is active when its multiplier exceeds ACTIVE_DUAL_TOL and, for (15) and (21)
+# (written |r| <= sqrt(bound)), its relative margin 1 - |r| / sqrt(bound) is below
+# ACTIVE_MARGIN_TOL. Measured with Clarabel at 1e-7 (iterated controller, both maneuvers, both
+# readings of (16); lessons 6 and 8): the interior point leaves multipliers up to 8.7e-5 on a (15)
+# that holds with a margin of 3.7e-5 to 4e-4; where (21) binds its margins are 1.8e-6 and less and
+# its multipliers 1.9e-4 to 0.25; under the hover reading (15) binds too, multipliers up to 25.
 ACTIVE_DUAL_TOL = 1e-4
+ACTIVE_MARGIN_TOL = 1e-5
 
 # Peak memory of cvxpy's DPP compilation, measured (peak RSS of a fresh process building the
 # controller): plain 140-154 MiB at N = 10-150; contractive 1277 MiB at N = 100; tube 210, 407,
@@ -548,15 +551,28 @@ class PlainNMPC:
         """
         return {}
 
+    def _bound_norms(self) -> dict[str, Callable[[], float]]:
+        """``|r|`` of each constraint of :meth:`_bound_roots` at the Variables' values, in numpy."""
+        return {}
+
+    def _margin(self, label: str) -> float:
+        """Relative margin ``1 - |r| / sqrt(bound)`` of a constraint of :meth:`_bound_roots`."""
+        root = float(self._bound_roots()[label].value)
+        return 1.0 - self._bound_norms()[label]() / max(root, 1e-300)
+
     def active_constraints(self) -> tuple[str, ...]:
         """Labels of the inequality groups whose multiplier is positive at the last solve."""
         out = []
         # A solve settled by the QP-first screening has the cones' multipliers at 0 exactly.
         labels = self._linear_inequality_labels if self._last_path == "qp" else self._inequality_labels
+        roots = self._bound_roots()
         for label in labels:
             dual = self.dual(label)
-            if dual is not None and float(np.max(dual)) > ACTIVE_DUAL_TOL:
-                out.append(label)
+            if dual is None or float(np.max(dual)) <= ACTIVE_DUAL_TOL:
+                continue
+            if label in roots and self._margin(label) >= ACTIVE_MARGIN_TOL:
+                continue  # an interior-point residue on a constraint that holds with room to spare
+            out.append(label)
         return tuple(out)
 
     def optimize(self) -> SolveOutcome:
@@ -722,6 +738,6 @@ class PlainNMPC:
 
 
 __all__ = [
-    "ACTIVE_DUAL_TOL", "COMPILE_MEMORY_SHARE", "DENSE_QP_LIMIT", "FEASIBILITY_TOL", "SCREEN_RTOL", "WARM_STARTS",
-    "PlainNMPC", "assign", "available_memory_mib",
+    "ACTIVE_DUAL_TOL", "ACTIVE_MARGIN_TOL", "COMPILE_MEMORY_SHARE", "DENSE_QP_LIMIT", "FEASIBILITY_TOL", "SCREEN_RTOL",
+    "WARM_STARTS", "PlainNMPC", "assign", "available_memory_mib",
 ]

@@ -158,6 +158,9 @@ class TubeRobustNMPC(ContractiveNMPC):
     def _bound_roots(self) -> dict[str, cp.Parameter]:
         return {**super()._bound_roots(), "(21)": self.sqrt_J0_delta}
 
+    def _bound_norms(self) -> dict:
+        return {**super()._bound_norms(), "(21)": lambda: float(np.linalg.norm(self._worst_case_residual_value()))}
+
     def _worst_case_residual_value(self) -> np.ndarray:
         """``v`` of (21) at the Variables' current values, in numpy (see the module docstring)."""
         N = self.horizon
