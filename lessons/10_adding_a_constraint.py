@@ -203,14 +203,17 @@ print(f"bound on stages 1..N: {res_stage1.status}, predicted roll {res_stage1.x[
 # $s \ge 0$, and adds $w \sum s$ to the objective. This is an *exact* penalty: as long as the hard
 # constraint can hold and $w$ exceeds its multiplier, the softened problem has the same solution;
 # when it cannot hold, the slack takes up the violation instead of the solve failing. The slacks enter
-# the objective linearly, with no curvature; for the plain problem we use the interior-point QP solver
-# PIQP here (when we wrote this lesson, the default dense active-set solver DAQP failed on 5 of the 400
-# instants of the softened problem with the status `solver_error`).
+# the objective linearly, with no curvature. An active-set solver can cycle on such a problem (DAQP on
+# the whole QP, `solver_options={"condense": False}`, did so at 26 of 400 instants with a 0.05 rad bound
+# when it started from the last instant's working set); the package then repeats the solve once from a
+# cold start (`DAQP_RETRY_COLD` in `contractive_mpc/algorithms/backends/inplace.py`), and the default,
+# DAQP on the condensed QP, flew every instant. Any QP solver by name works here: try `solver="PIQP"`
+# (interior point) in `plain(...)` below and compare.
 
 # %%
 stage0_runs = {}
 for label, soft in (("hard", None), ("soft, w = 1e3", 1e3)):
-    ctrl = plain(solver="PIQP")
+    ctrl = plain()
     ctrl.add_constraint("roll", lambda p: cp.abs(p.x[:, ROLL]) <= PHI_MAX, soft=soft)
     stage0_runs[label] = simulate(ctrl, scenario, n_steps=n_steps)
     report(f"plain, stages 0..N, {label}", stage0_runs[label])
@@ -231,7 +234,7 @@ lam = np.abs(hard_ctrl.dual("roll")).max()
 print(f"hard: largest multiplier of the roll bound {lam:.3g}; predicted roll {hard.x[1:, ROLL].round(4)}")
 softened = {}
 for w in (10 * lam, lam / 10):
-    soft_ctrl = plain(solver="PIQP")
+    soft_ctrl = plain()
     soft_ctrl.add_constraint("roll", roll_bound, soft=w)
     softened[w] = soft_ctrl.solve(x_rolling, x_ref, u_ref, d_zero)
     print(f"soft, w = {w:8.3g}: predicted roll {softened[w].x[1:, ROLL].round(4)}, "

@@ -78,7 +78,7 @@ import scipy.sparse as sp
 
 from ...errors import InvalidInputError
 from .compiled import CompilationError, CompiledProblem
-from .inplace import _DAQP_STATUS, DaqpInPlace, InPlaceSolver, RawSolution
+from .inplace import _DAQP_STATUS, DAQP_RETRY_COLD, DaqpInPlace, InPlaceSolver, RawSolution
 
 #: DAQP's infinity (a bound beyond it is no bound).
 _BIG = 1e30
@@ -671,7 +671,10 @@ class DaqpCondensed(InPlaceSolver):
             # 0.11.0, measured), so the check is made here for both routes.
             return RawSolution(status=cp.INFEASIBLE, x=None, z=None, value=float("nan"), iterations=0,
                                solver_time=time.perf_counter() - start)
+        warm = self._solver is not None or self._warm is not self._cold
         y, exitflag, info, lam = self._daqp_solve(H, f, A, upper, lower)
+        if warm and exitflag in DAQP_RETRY_COLD:  # a failed solve left the cold start: once more from it
+            y, exitflag, info, lam = self._daqp_solve(H, f, A, upper, lower)
         status = _DAQP_STATUS.get(exitflag, cp.SOLVER_ERROR)
         iterations = int(info["iterations"])
         if status not in cp.settings.SOLUTION_PRESENT:

@@ -179,6 +179,13 @@ class ClarabelInPlace(InPlaceSolver):
 # ---------------------------------------------------------------------------------------------
 
 # DAQP exit flags (https://darnstrom.github.io/daqp/parameters), as cvxpy's interface maps them.
+#: DAQP exit flags after which a warm-started solve is repeated once from a cold start: -2
+#: (cycling) and -4 (iteration limit). With soft constraints (slacks with a linear penalty, a
+#: singular cost in their directions) the working set carried over from the last solve made
+#: DAQP cycle on the whole QP at 26 of 400 instants of Sec. 5.1 (roll bound 0.05 rad, w = 1e3,
+#: ``condense=False``); from a cold start 25 of them solved (measured; tests/test_backends.py).
+DAQP_RETRY_COLD = (-2, -4)
+
 _DAQP_STATUS = {1: cp.OPTIMAL, 2: cp.OPTIMAL, -1: cp.INFEASIBLE, -6: cp.INFEASIBLE, -3: cp.UNBOUNDED,
                 -4: cp.USER_LIMIT}
 
@@ -227,6 +234,16 @@ class DaqpInPlace(InPlaceSolver):
         self._sense = np.zeros(self._nb + c.m, dtype=np.int32)
         self._sense[self._nb: self._nb + zero] = 5
 
+    def _daqp_solve(self, q):
+        """One solve of the workspace (set up on first use): DAQP's ``(x, fval, exitflag, info)``."""
+        if self._solver is None:
+            self._solver = self._daqp.Model()
+            self._solver.settings = dict(self.options)
+            self._solver.setup(self._H, q, self._A, self._upper, self._lower, self._sense)
+        else:
+            self._solver.update(H=self._H, f=q, A=self._A, bupper=self._upper, blower=self._lower)
+        return self._solver.solve()
+
     @classmethod
     def check_options(cls, options):
         import daqp
@@ -249,13 +266,11 @@ class DaqpInPlace(InPlaceSolver):
         self._upper[nb + zero:] = b[zero:]
         self._lower[nb: nb + zero] = -b[:zero]
         start = time.perf_counter()
-        if self._solver is None:
-            self._solver = self._daqp.Model()
-            self._solver.settings = dict(self.options)
-            self._solver.setup(self._H, q, self._A, self._upper, self._lower, self._sense)
-        else:
-            self._solver.update(H=self._H, f=q, A=self._A, bupper=self._upper, blower=self._lower)
-        x, fval, exitflag, info = self._solver.solve()
+        warm = self._solver is not None
+        x, fval, exitflag, info = self._daqp_solve(q)
+        if warm and int(exitflag) in DAQP_RETRY_COLD:
+            self._solver = None  # the working set carried over is what cycled: start afresh, once
+            x, fval, exitflag, info = self._daqp_solve(q)
         elapsed = time.perf_counter() - start
         status = _DAQP_STATUS.get(int(exitflag), cp.SOLVER_ERROR)
         present = status in cp.settings.SOLUTION_PRESENT
