@@ -59,8 +59,11 @@ WARM_STARTS = ("paper", "hover")
 # Largest number of decision entries (dx and du, 16 N + 12 for the quadcopter) for which "auto"
 # picks DAQP on the condensed QP (backends/condensing.py); above it the sparse interior-point
 # PIQP. Measured per QP solve in closed loop (benchmarks/bench_qp.py): condensed DAQP 1.3-3.3x
-# faster than PIQP through N = 40 (n = 652), even at N = 50 (n = 812).
-DENSE_QP_LIMIT = 652
+# faster than PIQP through N = 40 (n = 652), even at N = 50 (n = 812). Per closed-loop step of
+# PlainNMPC (Sec. 5.1, 60 steps, CPU, one run): DAQP / PIQP 5.9 / 7.4 ms at N = 50, 9.0 / 11.0 at
+# N = 70, 12.4 / 11.1 at N = 80, 20 / 12 at N = 90 and 100 (the condensing's dense products grow
+# as N^3): the crossover lies between N = 70 and 80, hence N = 70.
+DENSE_QP_LIMIT = 16 * 70 + 12
 
 # Constraint violation (in the constraint's own units, relative to 1 + |rhs|) below which an
 # "optimal_inaccurate" solution is verified feasible and applied; see PlainNMPC._accept.
