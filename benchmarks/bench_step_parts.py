@@ -1,0 +1,113 @@
+"""Where one step of the iterated controller spends its CPU time (issue 12), part by part.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_step_parts.py            # N = 3 and 10, both bounds readings, about 1 min
+    .venv/bin/python benchmarks/bench_step_parts.py --quick    # 100 steps, N = 3 only
+
+The iterated controller (Algorithm 2 around problem (22), the package's defaults otherwise, rollout
+Jacobians compiled beforehand, BLAS pinned to one thread) flies Sec. 5.1 (``climb_forward_land(0)``, 350
+steps after a 20-step warm-up and ``reset()``). Methods of the package are wrapped with a CPU-time counter
+(``time.process_time``); a wrapped method called inside another is counted in both, so the rows overlap
+(``solve_linearized`` holds ``screened``, which holds the QP and Clarabel). Printed: CPU per step, calls per
+step and CPU per call of each part, and the step's total. The wrappers themselves cost about 1 µs a call.
+The script asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import time
+
+from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
+from bench_algorithms import package_revision, table
+
+
+def parts():
+    """``(label, class, method name)`` of the wrapped parts, outermost first."""
+    from contractive_mpc import IteratedRobustNMPC
+    from contractive_mpc.algorithms import plain, tube
+    from contractive_mpc.algorithms.backends import compiled, condensing, inplace, screening
+
+    return [
+        ("step (IteratedRobustNMPC.solve)", IteratedRobustNMPC, "solve"),
+        ("pass: solve_linearized", plain.PlainNMPC, "_solve_linearized"),
+        ("  screened solve (QP, checks, cone program)", screening.Screened, "solve"),
+        ("    Clarabel, cone program (read, form, solve)", inplace.ClarabelInPlace, "solve"),
+        ("    DAQP, condensed QP (read, form, condense, solve, recover)", condensing.DaqpCondensed, "solve"),
+        ("      read_parameters", compiled.CompiledProblem, "read_parameters"),
+        ("      form_values", compiled.CompiledProblem, "form_values"),
+        ("      write (solution to the Variables)", compiled.CompiledProblem, "write"),
+        ("  prepare (Parameters of one pass)", plain.PlainNMPC, "_prepare"),
+        ("linearize (rollout Jacobians)", plain.PlainNMPC, "_linearize"),
+        ("bounds J0, J0^Delta", plain.PlainNMPC, "_instant_bounds"),
+        ("result (SolveResult, active sets)", plain.PlainNMPC, "_result"),
+        ("  finish (the applied tube, decision 9)", tube.TubeRobustNMPC, "_finish"),
+    ]
+
+
+def measure(N: int, bounds: str, n_steps: int):
+    """CPU seconds and calls per part over one closed loop, and the number of steps."""
+    from contractive_mpc import DiscreteModel, IteratedRobustNMPC, Quadcopter
+    from contractive_mpc.scenarios import climb_forward_land
+    from contractive_mpc.simulation import simulate
+
+    cpu, calls = collections.Counter(), collections.Counter()
+    wrapped = []
+    for label, cls, name in parts():
+        original = cls.__dict__[name]
+
+        def counted(*args, _f=original, _label=label, **kwargs):
+            start = time.process_time()
+            try:
+                return _f(*args, **kwargs)
+            finally:
+                cpu[_label] += time.process_time() - start
+                calls[_label] += 1
+
+        setattr(cls, name, counted)
+        wrapped.append((cls, name, original))
+    try:
+        sc = climb_forward_land(0)
+        model = DiscreteModel(Quadcopter(), compiled=True)
+        ctrl = IteratedRobustNMPC(model, sc.Q, sc.R, horizon=N, wind_bound=sc.wind_bound, bounds=bounds)
+        simulate(ctrl, sc, n_steps=20)  # first solves, terminal weights of the first headings
+        ctrl.reset()
+        cpu.clear()
+        calls.clear()
+        simulate(ctrl, sc, n_steps=n_steps)
+    finally:
+        for cls, name, original in wrapped:
+            setattr(cls, name, original)
+    return cpu, calls
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="100 steps, N = 3 only")
+    args = parser.parse_args()
+
+    from contractive_mpc.threads import pin_blas_threads
+
+    start = time.perf_counter()
+    print("## Machine\n")
+    print("\n".join(machine_lines()))
+    print(f"- package: {package_revision()}")
+    if load_line():
+        print(load_line())
+    pin_blas_threads(1)
+    n_steps = 100 if args.quick else 350
+    for N in (3,) if args.quick else (3, 10):
+        for bounds in ("previous_pass", "instant"):
+            cpu, calls = measure(N, bounds, n_steps)
+            rows = [[label, f"{cpu[label] / n_steps * 1e3:.3f}", f"{calls[label] / n_steps:.2f}",
+                     f"{cpu[label] / calls[label] * 1e6:.0f}" if calls[label] else "-"]
+                    for label, _, _ in parts()]
+            table(["part", "CPU per step (ms)", "calls per step", "CPU per call (us)"], rows,
+                  f"One iterated step, N = {N}, bounds={bounds!r}, Sec. 5.1, {n_steps} steps")
+    print(f"\nTotal benchmark time: {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
