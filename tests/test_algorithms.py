@@ -15,34 +15,23 @@ import cvxpy as cp
 import numpy as np
 import pytest
 import scipy.optimize
+from conftest import ROBUST, make_controller
 
 import contractive_mpc as cm
 from contractive_mpc.algorithms.iterated import iterate
 from contractive_mpc.errors import InvalidInputError, SolverNotSupportedError
 from contractive_mpc.linearization import linearize_rollout
-from contractive_mpc.scenarios import climb_forward_land, spiral_descent
 from contractive_mpc.simulation import simulate
 
 SOLVER = "CLARABEL"
 WARM_START = "hover"
-ROBUST = ("tube", "iterated")
 CONTRACTIVE = ("contractive", "tube", "iterated")
 
 
 def make(name, model, scenario, **kwargs):
-    extra = {"wind_bound": scenario.wind_bound} if name in ROBUST else {}
+    """The controller of these claims: N = 3, CLARABEL and the hover warm start unless ``kwargs`` say otherwise."""
     kwargs.setdefault("warm_start", WARM_START)
-    return cm.ALGORITHMS[name](model, scenario.Q, scenario.R, horizon=3, solver=SOLVER, **extra, **kwargs)
-
-
-@pytest.fixture(scope="module")
-def model():
-    return cm.DiscreteModel(cm.Quadcopter())
-
-
-@pytest.fixture(scope="module")
-def climb():
-    return climb_forward_land(seed=0)
+    return make_controller(name, model, scenario, horizon=3, solver=SOLVER, **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -54,11 +43,6 @@ def runs(model, climb):
             warnings.simplefilter("error", RuntimeWarning)  # a stopped run must fail loudly here
             out[name] = simulate(make(name, model, climb), climb)
     return out
-
-
-@pytest.fixture(scope="module")
-def spiral():
-    return spiral_descent(seed=0)
 
 
 @pytest.fixture(scope="module")
@@ -321,9 +305,8 @@ def test_solvers_agree_on_u_star(model, climb, name, solvers):
     options = {"SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200000},
                "OSQP": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 200000, "polishing": True}}
     for solver in solvers:
-        extra = {"wind_bound": climb.wind_bound} if name in ROBUST else {}
-        other = cm.ALGORITHMS[name](model, climb.Q, climb.R, solver=solver, solver_options=options[solver],
-                                    warm_start=WARM_START, **extra)
+        other = make_controller(name, model, climb, solver=solver, solver_options=options[solver],
+                                warm_start=WARM_START)
         res = other.solve(x, x_ref, u_ref, d)
         assert res.status == cp.OPTIMAL
         assert np.allclose(res.u, reference.u, atol=1e-2), np.max(np.abs(res.u - reference.u))

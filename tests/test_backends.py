@@ -13,6 +13,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
+from conftest import make_controller as make
 
 import contractive_mpc as cm
 from contractive_mpc.algorithms.backends import SCREEN_RTOL, DirectSolve
@@ -21,23 +22,7 @@ from contractive_mpc.errors import InvalidInputError, NonFinitePredictionError, 
 from contractive_mpc.scenarios import climb_forward_land, spiral_descent
 from contractive_mpc.simulation import simulate
 
-ROBUST = ("tube", "iterated")
 CONES = ("contractive", "tube", "iterated")
-
-
-@pytest.fixture(scope="module")
-def model():
-    return cm.DiscreteModel(cm.Quadcopter())
-
-
-@pytest.fixture(scope="module")
-def climb():
-    return climb_forward_land(seed=0)
-
-
-def make(name, model, scenario, **kwargs):
-    extra = {"wind_bound": scenario.wind_bound} if name in ROBUST else {}
-    return cm.ALGORITHMS[name](model, scenario.Q, scenario.R, **extra, **kwargs)
 
 
 def off_hover_step(scenario, N=3):

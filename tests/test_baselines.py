@@ -10,7 +10,6 @@ import pytest
 import contractive_mpc as cm
 from contractive_mpc.algorithms.result import Controller
 from contractive_mpc.errors import InvalidInputError
-from contractive_mpc.scenarios import climb_forward_land
 from contractive_mpc.simulation import simulate
 
 ca = pytest.importorskip("casadi", reason="the IPOPT baseline needs CasADi (pip install casadi)")
@@ -18,16 +17,6 @@ if not ca.has_nlpsol("ipopt"):  # pragma: no cover - depends on the CasADi build
     pytest.skip("this CasADi build has no IPOPT plugin: the IPOPT baseline cannot run", allow_module_level=True)
 
 from contractive_mpc.baselines import BASELINES, CannonTubeNMPC, IpoptNMPC  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def model():
-    return cm.DiscreteModel(cm.Quadcopter())
-
-
-@pytest.fixture(scope="module")
-def climb():
-    return climb_forward_land(seed=0)
 
 
 def step_inputs(scenario, k, N=3):

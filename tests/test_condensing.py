@@ -17,34 +17,17 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
+from conftest import make_controller as make
 
-import contractive_mpc as cm
 from contractive_mpc.algorithms.backends import CompilationError, CompiledProblem, DirectSolve
 from contractive_mpc.algorithms.backends.condensing import CondensingPlan, DaqpCondensed
 from contractive_mpc.algorithms.backends.inplace import IN_PLACE_SOLVERS, DaqpInPlace
 from contractive_mpc.errors import InvalidInputError
-from contractive_mpc.scenarios import climb_forward_land
 from contractive_mpc.simulation import simulate
 
-ROBUST = ("tube", "iterated")
 # Clarabel far below its defaults: the reference must be tighter than the claims.
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
 PRIMAL_ATOL, OBJECTIVE_RTOL, DUAL_RTOL = 1e-6, 1e-8, 1e-5
-
-
-@pytest.fixture(scope="module")
-def model():
-    return cm.DiscreteModel(cm.Quadcopter())
-
-
-@pytest.fixture(scope="module")
-def climb():
-    return climb_forward_land(seed=0)
-
-
-def make(name, model, scenario, **kwargs):
-    extra = {"wind_bound": scenario.wind_bound} if name in ROBUST else {}
-    return cm.ALGORITHMS[name](model, scenario.Q, scenario.R, **extra, **kwargs)
 
 
 # Off-reference instants of Sec. 5.1: (instant k, position offset (m), velocity offset (m/s),

@@ -11,6 +11,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
+from conftest import make_controller as make
 
 import contractive_mpc as cm
 from contractive_mpc.errors import ConstraintError, InvalidInputError, ProblemCompiledError, SolverNotSupportedError
@@ -21,23 +22,8 @@ ROLL = 6  # state index of phi in (43)
 BOUND = 0.1  # rad: tighter than the 0.115 rad the gusts of Sec. 5.1 ask for (measured)
 
 
-@pytest.fixture(scope="module")
-def model():
-    return cm.DiscreteModel(cm.Quadcopter())
-
-
-@pytest.fixture(scope="module")
-def climb():
-    return climb_forward_land(seed=0)
-
-
 def roll_bound(p):
     return cp.abs(p.x[1:, ROLL]) <= BOUND  # stages 1..N: the measured roll is not the decision's
-
-
-def make(name, model, scenario, **kwargs):
-    extra = {"wind_bound": scenario.wind_bound} if name in ("tube", "iterated") else {}
-    return cm.ALGORITHMS[name](model, scenario.Q, scenario.R, **extra, **kwargs)
 
 
 @pytest.mark.parametrize("name, kwargs", [

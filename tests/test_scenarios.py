@@ -19,11 +19,6 @@ def cfl() -> Scenario:
     return climb_forward_land(seed=0)
 
 
-@pytest.fixture(scope="module")
-def spiral() -> Scenario:
-    return spiral_descent(seed=0)
-
-
 def _x(scenario: Scenario, t) -> np.ndarray:
     return scenario.reference(np.asarray(t, dtype=float))[0]
 
