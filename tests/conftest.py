@@ -8,9 +8,11 @@ has a pendulum ``model``) uses its own. Helper functions are imported by name:
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import contractive_mpc as cm
+from contractive_mpc.models import Model
 from contractive_mpc.scenarios import climb_forward_land, spiral_descent
 
 #: The algorithms whose constructor takes the wind bound ``b`` of (19): the two tube controllers.
@@ -33,6 +35,29 @@ def climb():
 def spiral():
     """The spiral descent of Sec. 5.2, seed 0."""
     return spiral_descent(seed=0)
+
+
+class OneDofForcePlant(Model):
+    """A user-written plant of one degree of freedom: states (pos, vel), a force input and a force disturbance.
+
+    The input box is ``[-1, 1]`` and the equilibrium input zero. A subclass writes the
+    ``dynamics`` and the ``state_envelope``.
+    """
+
+    state_names = ("pos", "vel")
+    input_names = ("force",)
+    disturbance_names = ("push",)
+
+    def equilibrium_input(self):
+        return np.zeros(1)
+
+    @property
+    def input_lower(self):
+        return np.array([-1.0])
+
+    @property
+    def input_upper(self):
+        return np.array([1.0])
 
 
 def make_controller(name, model, scenario, **kwargs):

@@ -11,10 +11,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import OneDofForcePlant
 
 from contractive_mpc.discretization import DiscreteModel
 from contractive_mpc.linearization import Linearization, RemainderBound, linearize, linearize_rollout
-from contractive_mpc.models import Model, Pendulum, Quadcopter
+from contractive_mpc.models import Pendulum, Quadcopter
 
 TS = 0.1
 NX, NU, ND = 12, 4, 3
@@ -340,30 +341,15 @@ def test_remainder_bound_is_quadratic_in_the_box_size(quad_bound, pend_bound):
                                                                             quad_bound.bound(2 * rho)], rtol=1e-14)
 
 
-class _LinearOscillator(Model):
+class _LinearOscillator(OneDofForcePlant):
     """A linear plant: xdot = [v, -x - 0.1 v + u + d]. RK4 of a linear system is linear in (x, u, d)."""
-
-    state_names = ("pos", "vel")
-    input_names = ("force",)
-    disturbance_names = ("push",)
 
     def dynamics(self, x, u, d):
         return ca.vertcat(x[1], -x[0] - 0.1 * x[1] + u[0] + d[0])
 
-    def equilibrium_input(self):
-        return np.zeros(1)
-
     @property
     def state_envelope(self):
         return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
-
-    @property
-    def input_lower(self):
-        return np.array([-1.0])
-
-    @property
-    def input_upper(self):
-        return np.array([1.0])
 
 
 def test_remainder_bound_of_a_linear_model_is_zero():

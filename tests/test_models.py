@@ -12,10 +12,11 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import OneDofForcePlant
 
 from contractive_mpc.discretization import DiscreteModel
 from contractive_mpc.linearization import linearize, linearize_rollout
-from contractive_mpc.models import Model, Pendulum, PendulumParameters, Quadcopter, QuadcopterParameters
+from contractive_mpc.models import Pendulum, PendulumParameters, Quadcopter, QuadcopterParameters
 
 N, E, H, U, V, W, PHI, THETA, PSI, P, Q, R = range(12)
 TS = 0.1
@@ -249,30 +250,15 @@ def test_pendulum_f_matches_its_docstring_formula():
 # --- the Model interface ----------------------------------------------------------------------
 
 
-class DoubleIntegrator(Model):
+class DoubleIntegrator(OneDofForcePlant):
     """A user-written plant: position and velocity, a force input and a force disturbance (unit mass)."""
-
-    state_names = ("pos", "vel")
-    input_names = ("force",)
-    disturbance_names = ("push",)
 
     def dynamics(self, x, u, d):
         return ca.vertcat(x[1], u[0] + d[0])
 
-    def equilibrium_input(self):
-        return np.zeros(1)
-
     @property
     def state_envelope(self):
         return np.array([-10.0, -5.0]), np.array([10.0, 5.0])
-
-    @property
-    def input_lower(self):
-        return np.array([-1.0])
-
-    @property
-    def input_upper(self):
-        return np.array([1.0])
 
 
 class UndisturbedDoubleIntegrator(DoubleIntegrator):
