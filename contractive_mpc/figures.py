@@ -470,6 +470,20 @@ def _common(result: SimulationResult, scenario, fast: bool) -> dict[str, np.ndar
     }
 
 
+def _inputs_and_costs(result: SimulationResult) -> dict[str, np.ndarray]:
+    """The rotor speeds, costs and passes of a closed loop, as Fig. 2(b)-(c) and Fig. 4 plot them."""
+    return {
+        "u": np.array(result.u),
+        "hover_speed": np.array(float(result.u_ref[0, 0])),
+        "J": np.array(result.J),
+        "J0": np.array(result.J0),
+        "J_delta": np.array(result.J_delta),
+        "J0_delta": np.array(result.J0_delta),
+        "iterations": np.array(result.iterations),
+        "fallback_count": np.array(result.fallback_count),
+    }
+
+
 def _mark_touchdown(ax, t_touchdown: float, t_end: float, *, label: bool = True, where: str = "top") -> None:
     """A dotted vertical line at touchdown (when it lies inside the plotted time), labelled at
     the ``where`` ("top" or "bottom") end, left of the line (the time after it is short)."""
@@ -558,14 +572,7 @@ def fig2_climb_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np.
         "times": t,
         "x": np.array(main.x),
         "x_ref": np.array(main.x_ref),
-        "u": np.array(main.u),
-        "hover_speed": np.array(float(main.u_ref[0, 0])),
-        "J": np.array(main.J),
-        "J0": np.array(main.J0),
-        "J_delta": np.array(main.J_delta),
-        "J0_delta": np.array(main.J0_delta),
-        "iterations": np.array(main.iterations),
-        "fallback_count": np.array(main.fallback_count),
+        **_inputs_and_costs(main),
         "horizon": np.array(HORIZON),
         "algorithm": np.array(ALGORITHM),
         "horizons": np.array(horizons),
@@ -822,14 +829,7 @@ def fig4_spiral_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np
     result, scenario = _spiral(seed, fast)
     return {
         "times": np.array(result.t),
-        "u": np.array(result.u),
-        "hover_speed": np.array(float(result.u_ref[0, 0])),
-        "J": np.array(result.J),
-        "J0": np.array(result.J0),
-        "J_delta": np.array(result.J_delta),
-        "J0_delta": np.array(result.J0_delta),
-        "iterations": np.array(result.iterations),
-        "fallback_count": np.array(result.fallback_count),
+        **_inputs_and_costs(result),
         **_spiral_heading(result, scenario),
         **_spiral_constancy(result, scenario),
         "horizon": np.array(HORIZON),
