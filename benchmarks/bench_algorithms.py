@@ -42,7 +42,8 @@ import sys
 import time
 
 import numpy as np
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
+from _machine import available_gb, package_revision, print_machine_section  # benchmarks/ is sys.path[0] as a script
+from _report import table, verdict
 
 RUN_STEPS = 350  # section 3
 HORIZONS = (3, 5, 10, 20, 50)  # section 4
@@ -63,46 +64,10 @@ BACKENDS = ("direct", "cvxpy")  # sections 1 and 4
 # ---------------------------------------------------------------------------------------------
 
 
-def verdict(ok: bool) -> str:
-    return "PASS" if ok else "FAIL"
-
-
-def table(headers: list[str], rows: list[list], title: str) -> None:
-    """Print a Markdown table (so it pastes into benchmarks/README.md as it is)."""
-    cells = [[str(c) for c in row] for row in rows]
-    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(headers)]
-    print(f"\n### {title}\n")
-    print("| " + " | ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)) + " |")
-    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    for r in cells:
-        print("| " + " | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) + " |")
-    sys.stdout.flush()
-
-
-def package_revision() -> str:
-    """The git commit of the checkout and whether contractive_mpc/ has uncommitted changes (read-only git)."""
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    try:
-        git = ["git", "--no-optional-locks", "-C", root]  # read-only: no index refresh, no lock
-        head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True).stdout.strip()
-        dirty = subprocess.run([*git, "status", "--porcelain", "--", "contractive_mpc"], capture_output=True,
-                               text=True, check=True).stdout.splitlines()
-    except (OSError, subprocess.CalledProcessError):
-        return "not a git checkout"
-    return f"commit {head}" + (f" + uncommitted changes in {len(dirty)} file(s) of contractive_mpc/" if dirty else "")
-
-
 def machine_info() -> None:
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
     threads = {k: os.environ[k] for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
                if k in os.environ}
-    print(f"- thread variables: {threads or 'unset'}")
-    print(f"- package: {package_revision()}")
-    if load_line():
-        print(load_line())
-    sys.stdout.flush()
+    print_machine_section(f"- thread variables: {threads or 'unset'}", f"- package: {package_revision()}")
 
 
 def setup():
@@ -268,17 +233,6 @@ def peak_rss_mb() -> float:
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def available_gb() -> float:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) / 2**20
-    except OSError:
-        pass
-    return float("inf")
 
 
 def section_horizon(sc, model, names, horizons) -> None:

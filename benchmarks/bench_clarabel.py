@@ -30,8 +30,8 @@ import collections
 import time
 
 import numpy as np
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
-from bench_algorithms import package_revision, table
+from _machine import package_revision, print_machine_section  # benchmarks/ is sys.path[0] when run as a script
+from _report import table
 
 SETTINGS = (10, 2, 1, 0)  # iterative_refinement_max_iter; 10 is Clarabel's default
 
@@ -102,11 +102,7 @@ def main() -> None:
     from contractive_mpc.threads import pin_blas_threads
 
     start = time.perf_counter()
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
-    print(f"- package: {package_revision()}")
-    if load_line():
-        print(load_line())
+    print_machine_section(f"- package: {package_revision()}")
     pin_blas_threads(1)
     rows = []
     for sc in (climb_forward_land(0), spiral_descent(0)):

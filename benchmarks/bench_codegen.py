@@ -37,8 +37,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
-from bench_algorithms import package_revision, table
+from _machine import median_us, package_revision, print_machine_section  # benchmarks/ is sys.path[0] as a script
+from _report import table
 
 HORIZONS = (3, 10, 50)
 LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
@@ -46,12 +46,8 @@ REFERENCE_US = {3: (287, 103), 10: (811, 214)}  # issue 12: VM -> compiled, a re
 
 
 def cpu_median_us(fn, reps: int) -> float:
-    times = np.empty(reps)
-    for i in range(reps):
-        t = time.process_time_ns()
-        fn()
-        times[i] = time.process_time_ns() - t
-    return float(np.median(times)) / 1e3
+    """Median CPU time of one call of ``fn`` (us)."""
+    return median_us(fn, reps, time.process_time_ns)
 
 
 def inputs(q, N, rng):
@@ -176,11 +172,7 @@ def main() -> None:
     reps, rounds, levels = (300, 3, ("-O1", "-O3")) if args.quick else (1000, 7, LEVELS)
 
     start = time.perf_counter()
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
-    print(f"- package: {package_revision()}")
-    if load_line():
-        print(load_line())
+    print_machine_section(f"- package: {package_revision()}")
     with tempfile.TemporaryDirectory(prefix="bench-codegen-") as cache:
         os.chmod(cache, 0o700)
         os.environ["CONTRACTIVE_MPC_CACHE"] = cache

@@ -31,12 +31,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 import warnings
 
 import numpy as np
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
+from _machine import print_machine_section  # benchmarks/ is sys.path[0] when run as a script
+from _report import table, verdict
 
 HORIZONS = (3, 5, 10, 20, 50)  # section 3
 # Cannon et al.: cvxpy's compilation of the parametrized problem needs about 5 GB of memory and
@@ -67,25 +67,6 @@ VARIANTS = {
 # ---------------------------------------------------------------------------------------------
 # Helpers
 # ---------------------------------------------------------------------------------------------
-
-
-def machine_info() -> None:
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
-    if load_line():
-        print(load_line())
-    sys.stdout.flush()
-
-
-def verdict(ok: bool) -> str:
-    return "PASS" if ok else "FAIL"
-
-
-def table(headers, rows, title) -> None:
-    from contractive_mpc.compare import markdown_table
-
-    print("\n" + markdown_table(headers, rows, title))
-    sys.stdout.flush()
 
 
 _SOLVER_CALLS: list[float] = []  # wall time of every call into the solver (Clarabel's solve_via_data), s
@@ -343,7 +324,7 @@ def main() -> None:
     from contractive_mpc import DiscreteModel, Quadcopter
 
     start = time.perf_counter()
-    machine_info()
+    print_machine_section()
     model = DiscreteModel(Quadcopter())
     seeds = ACCURACY_SEEDS[:1] if args.quick else ACCURACY_SEEDS
     if "1" in sections or "2" in sections:

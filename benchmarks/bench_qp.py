@@ -40,29 +40,17 @@ what the process did. The script prints Markdown tables and asserts nothing. Sec
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from functools import partial
 
 import numpy as np
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
+from _machine import load_line, print_machine_section, version  # benchmarks/ is sys.path[0] when run as a script
+from _report import table
 
 HORIZONS = (3, 5, 10, 20, 30, 40, 50)  # 30 and 40 to place the crossover with PIQP
 DENSE_DAQP_MAX_N = 20
 STEP_HORIZONS = (3, 10)
 TIGHT_BOX = (207.0, 218.0)  # rad/s, around hover (212.7): the box binds along the climb
-
-
-def table(headers: list[str], rows: list[list], title: str) -> None:
-    """Print a Markdown table (so it pastes into benchmarks/README.md as it is)."""
-    cells = [[str(c) for c in row] for row in rows]
-    widths = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h) for i, h in enumerate(headers)]
-    print(f"\n### {title}\n")
-    print("| " + " | ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)) + " |")
-    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
-    for r in cells:
-        print("| " + " | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) + " |")
-    sys.stdout.flush()
 
 
 def us(seconds: float) -> str:
@@ -359,13 +347,10 @@ def main() -> None:
     from contractive_mpc.scenarios import climb_forward_land
 
     with threadpool_limits(limits=1, user_api="blas"):
-        print("## Machine\n")
-        print("\n".join(machine_lines()))
-        print("- BLAS threads: " + ", ".join(f"{i['internal_api']} {i['num_threads']}" for i in threadpool_info()
-                                             if i["user_api"] == "blas"))
-        print("- " + ", ".join(f"{p} {v}" for p, v in (("daqp", _version("daqp")), ("piqp", _version("piqp")))))
-        if load_line():
-            print(load_line())
+        print_machine_section(
+            "- BLAS threads: " + ", ".join(f"{i['internal_api']} {i['num_threads']}" for i in threadpool_info()
+                                           if i["user_api"] == "blas"),
+            "- " + ", ".join(f"{p} {version(p)}" for p in ("daqp", "piqp")))
         sc, model = climb_forward_land(0), DiscreteModel(Quadcopter())
         results = {}
         if 1 in sections:
@@ -378,15 +363,6 @@ def main() -> None:
                              n_steps if not args.quick else 20, repeats)
         if load_line():
             print("\n" + load_line().replace("at start", "at the end"))
-
-
-def _version(package: str) -> str:
-    from importlib import metadata
-
-    try:
-        return metadata.version(package)
-    except metadata.PackageNotFoundError:
-        return "not installed"
 
 
 if __name__ == "__main__":

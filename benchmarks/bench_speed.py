@@ -35,8 +35,8 @@ import sys
 import time
 
 import numpy as np
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
-from bench_algorithms import package_revision, table, verdict
+from _machine import available_gb, package_revision, print_machine_section  # benchmarks/ is sys.path[0] as a script
+from _report import table, verdict
 
 ALGORITHMS = ("plain", "contractive", "tube", "iterated")
 HORIZONS = (3, 10)  # table A
@@ -100,17 +100,6 @@ def path_share(counter: collections.Counter) -> str:
         return "n/a"
     total = sum(counter.values())
     return ", ".join(f"{k} {v / total:.0%}" for k, v in counter.most_common())
-
-
-def available_gb() -> float:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) / 2**20
-    except OSError:
-        pass
-    return float("inf")
 
 
 def section_targets(model, sc, horizons, rounds, steps) -> dict:
@@ -201,11 +190,7 @@ def main() -> None:
 
     start = time.perf_counter()
     rounds, steps, slope_steps = (1, 120, 30) if args.quick else (ROUNDS, RUN_STEPS, SLOPE_STEPS)
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
-    print(f"- package: {package_revision()}")
-    if load_line():
-        print(load_line())
+    print_machine_section(f"- package: {package_revision()}")
     sc = climb_forward_land(0)
     model = DiscreteModel(Quadcopter(), compiled={"true": True, "auto": "auto", "false": False}[args.compiled])
     if args.compiled == "true":

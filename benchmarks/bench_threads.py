@@ -29,21 +29,17 @@ import threading
 import time
 
 import numpy as np
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
-from bench_algorithms import package_revision, table
+from _machine import median_us, package_revision, print_machine_section  # benchmarks/ is sys.path[0] as a script
+from _report import table
 
 ROUNDS = 3
 BUSY = (0, 1, 2)
 CASES = (("tube", 3, "direct"), ("tube", 10, "direct"), ("iterated", 3, "direct"), ("tube", 3, "cvxpy"))
 
 
-def ns_median(fn, reps: int) -> float:
-    t = np.empty(reps)
-    for i in range(reps):
-        s = time.perf_counter_ns()
-        fn()
-        t[i] = time.perf_counter_ns() - s
-    return float(np.median(t)) / 1e3
+def wall_median_us(fn, reps: int) -> float:
+    """Median wall time of one call of ``fn`` (us)."""
+    return median_us(fn, reps, time.perf_counter_ns)
 
 
 def section_overhead(reps: int) -> None:
@@ -59,9 +55,9 @@ def section_overhead(reps: int) -> None:
             with threads.single_blas_thread():
                 pass
 
-        rows.append(["single_blas_thread() block, libraries at 2 threads", f"{ns_median(block, reps):.2f}"])
+        rows.append(["single_blas_thread() block, libraries at 2 threads", f"{wall_median_us(block, reps):.2f}"])
         threads.pin_blas_threads()
-        rows.append(["single_blas_thread() block while pin_blas_threads() holds", f"{ns_median(block, reps):.2f}"])
+        rows.append(["single_blas_thread() block while pin_blas_threads() holds", f"{wall_median_us(block, reps):.2f}"])
         threads.restore_blas_threads()
         controller = threadpoolctl.ThreadpoolController()
 
@@ -73,11 +69,12 @@ def section_overhead(reps: int) -> None:
             with threadpoolctl.threadpool_limits(1, user_api="blas"):
                 pass
 
-        rows.append(["threadpoolctl: controller.limit(1), controller built once", f"{ns_median(prebuilt, reps):.2f}"])
+        rows.append(["threadpoolctl: controller.limit(1), controller built once",
+                     f"{wall_median_us(prebuilt, reps):.2f}"])
         rows.append(["threadpoolctl: threadpool_limits(1) (a new controller each time)",
-                     f"{ns_median(fresh, max(reps // 20, 20)):.2f}"])
+                     f"{wall_median_us(fresh, max(reps // 20, 20)):.2f}"])
         rows.append(["threadpoolctl: building a ThreadpoolController",
-                     f"{ns_median(threadpoolctl.ThreadpoolController, max(reps // 20, 20)):.2f}"])
+                     f"{wall_median_us(threadpoolctl.ThreadpoolController, max(reps // 20, 20)):.2f}"])
     libs = ", ".join(f"{os.path.basename(p)}: {n}" for p, n in threads.blas_threads().items())
     table(["what", "us per use (median)"], rows, f"1. Cost of the limit ({len(threads.blas_libraries())} BLAS "
           f"libraries loaded: {libs})")
@@ -167,12 +164,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="shorter runs, one round")
     args = parser.parse_args()
     start = time.perf_counter()
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
-    print(f"- package: {package_revision()}")
-    if load_line():
-        print(load_line())
-    sys.stdout.flush()
+    print_machine_section(f"- package: {package_revision()}")
     section_overhead(2000 if args.quick else 20000)
     section_load(60 if args.quick else 150, 1 if args.quick else ROUNDS)
     print(f"\nTotal benchmark time: {time.perf_counter() - start:.0f} s")
