@@ -29,10 +29,8 @@ def table(headers, rows, title: str) -> None:
 
     Parameters
     ----------
-    headers : sequence of str
-        Column titles.
-    rows : sequence of sequence
-        Cells (converted with ``str``).
+    headers, rows : sequence
+        The column titles and the rows of cells, as for ``markdown_table``.
     title : str
         The ``###`` heading above the table.
     """
