@@ -41,8 +41,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
-from bench_algorithms import package_revision, table
+from _machine import package_revision, print_machine_section  # benchmarks/ is sys.path[0] when run as a script
+from _report import table
 
 FORMS = ("as compiled", "refinement 1", "condensed", "without (15)")
 
@@ -155,11 +155,7 @@ def main() -> None:
     from contractive_mpc.threads import pin_blas_threads
 
     start = time.perf_counter()
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
-    print(f"- package: {package_revision()}")
-    if load_line():
-        print(load_line())
+    print_machine_section(f"- package: {package_revision()}")
     pin_blas_threads(1)
     rows = []
     for sc in (climb_forward_land(0), spiral_descent(0)):

@@ -20,8 +20,8 @@ import argparse
 import collections
 import time
 
-from _machine import load_line, machine_lines  # benchmarks/ is sys.path[0] when run as a script
-from bench_algorithms import package_revision, table
+from _machine import package_revision, print_machine_section  # benchmarks/ is sys.path[0] when run as a script
+from _report import table
 
 
 def parts():
@@ -91,11 +91,7 @@ def main() -> None:
     from contractive_mpc.threads import pin_blas_threads
 
     start = time.perf_counter()
-    print("## Machine\n")
-    print("\n".join(machine_lines()))
-    print(f"- package: {package_revision()}")
-    if load_line():
-        print(load_line())
+    print_machine_section(f"- package: {package_revision()}")
     pin_blas_threads(1)
     n_steps = 100 if args.quick else 350
     for N in (3,) if args.quick else (3, 10):
