@@ -151,10 +151,10 @@ def test_cannon_tube_contains_the_nonlinear_trajectories_under_the_feedback_law(
     cannon.reset()
     res = cannon.solve(x, x_ref, u_ref, d_hat)
     assert res.status == "optimal"
-    x0 = 0.5 * (res.tube_lower + res.tube_upper)  # the centre: the last linearization trajectory
-    u_centre = cannon.u_lin.value
-    c = cannon.dc.value
-    K = cannon.K
+    # The law of the accepted pass (a later pass of the instant may have been infeasible).
+    law = cannon.feedback_law
+    x0, u_centre, K, c = law.x_centre, law.u_centre, law.K, law.c
+    np.testing.assert_allclose(x0, 0.5 * (res.tube_lower + res.tube_upper), atol=1e-12)  # the tube's centre
     # The nominal LTV prediction lies in the tube.
     assert np.all(res.x >= res.tube_lower - 1e-7) and np.all(res.x <= res.tube_upper + 1e-7)
     rng = np.random.default_rng(7)
@@ -166,6 +166,20 @@ def test_cannon_tube_contains_the_nonlinear_trajectories_under_the_feedback_law(
             u = u_centre[i] + K @ (xi - x0[i]) + c[i]
             xi = model.step(xi, u, d[i])
             assert np.all(xi >= res.tube_lower[i + 1] - 1e-9) and np.all(xi <= res.tube_upper[i + 1] + 1e-9)
+
+
+def test_a_reset_cannon_controller_is_bit_identical_to_a_fresh_one(model, cannon, climb):
+    x_ref, u_ref = step_inputs(climb, k=60)
+    d_hat = np.tile([0.3, -0.2, 0.1], (3, 1))
+    cannon.reset()
+    for x in (far_state(), np.zeros(12)):  # leaves a gain, a warm start and a feedback law behind
+        cannon.solve(x, x_ref, u_ref, d_hat)
+    cannon.reset()
+    assert cannon.feedback_law is None
+    fresh = CannonTubeNMPC(model, climb.Q, climb.R, horizon=3, wind_bound=climb.wind_bound)
+    a, b = cannon.solve(np.zeros(12), x_ref, u_ref, d_hat), fresh.solve(np.zeros(12), x_ref, u_ref, d_hat)
+    assert np.array_equal(a.u, b.u) and np.array_equal(a.tube_lower, b.tube_lower)
+    assert np.array_equal(cannon.feedback_law.c, fresh.feedback_law.c)
 
 
 def test_cannon_without_feedback_and_bad_arguments(model, climb):

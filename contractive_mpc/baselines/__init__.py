@@ -11,10 +11,10 @@ the package's own algorithms. ``ipopt`` needs only CasADi (a dependency of the p
 its import is cheap because the NLP is built when a controller is constructed.
 """
 
-from .cannon import CannonTubeNMPC, maneuver_remainder_bound
+from .cannon import CannonTubeNMPC, FeedbackLaw, maneuver_remainder_bound
 from .ipopt import IpoptNMPC
 
 #: The baselines by the name the comparison harness uses.
 BASELINES = {"ipopt": IpoptNMPC, "cannon": CannonTubeNMPC}
 
-__all__ = ["BASELINES", "CannonTubeNMPC", "IpoptNMPC", "maneuver_remainder_bound"]
+__all__ = ["BASELINES", "CannonTubeNMPC", "FeedbackLaw", "IpoptNMPC", "maneuver_remainder_bound"]

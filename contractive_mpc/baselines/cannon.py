@@ -96,6 +96,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import NamedTuple
 
 import cvxpy as cp
 import numpy as np
@@ -171,6 +172,27 @@ def _maneuver_remainder_bound(model: DiscreteModel, wind_bound: float, velocity:
     return RemainderBound.from_envelope(model, lower, upper)
 
 
+class FeedbackLaw(NamedTuple):
+    """The tube's feedback law of one pass: ``u_i = u_centre[i] + K (x_i - x_centre[i]) + c[i]``.
+
+    Attributes
+    ----------
+    x_centre : numpy.ndarray, shape (N + 1, nx)
+        The linearization trajectory, the tube's centre.
+    u_centre : numpy.ndarray, shape (N, nu)
+        Its inputs.
+    K : numpy.ndarray, shape (nu, nx)
+        The feedback gain.
+    c : numpy.ndarray, shape (N, nu)
+        The perturbations of the law, the pass's decision.
+    """
+
+    x_centre: np.ndarray
+    u_centre: np.ndarray
+    K: np.ndarray
+    c: np.ndarray
+
+
 class CannonTubeNMPC(PlainNMPC):
     """Robust tube NMPC of Cannon et al. (2011) by successive linearization (see the module docstring).
 
@@ -202,7 +224,11 @@ class CannonTubeNMPC(PlainNMPC):
     Attributes
     ----------
     K : numpy.ndarray, shape (nu, nx)
-        The feedback of the last instant.
+        The feedback of the last pass attempted.
+    feedback_law : FeedbackLaw or None
+        The law ``u_i = u_c,i + K (x_i - x_c,i) + c_i`` of the pass whose tube the last result
+        reports (the accepted pass; a later pass of the instant may have failed and left the
+        cvxpy objects empty), None before the first solve and after a fallback.
     constraints : dict
         As for ``PlainNMPC`` plus ``"feedback"`` (``du = K dx + c``), ``"tube"`` (tube
         inclusion, item 3), ``"U (tube)"`` (input bounds on the whole tube) and
@@ -231,6 +257,13 @@ class CannonTubeNMPC(PlainNMPC):
         self._gain_cache: dict[tuple, np.ndarray] = {}
         super().__init__(model, Q, R, **kwargs)
         self.K = self._gain(model.model.equilibrium_state())
+        self.feedback_law: FeedbackLaw | None = None
+
+    def reset(self) -> None:
+        """Forget the run (see :meth:`PlainNMPC.reset`), the gain and the feedback law included."""
+        super().reset()
+        self.K = self._gain(self.model.model.equilibrium_state())
+        self.feedback_law = None
 
     # ------------------------------------------------------------------ set-up
     def _gain(self, x_terminal: np.ndarray) -> np.ndarray:
@@ -322,8 +355,14 @@ class CannonTubeNMPC(PlainNMPC):
         status, out = super()._solve_linearized(lin, x_ref, u_ref, bounds)
         if "x" in out:
             alpha = self.alpha.value
-            out.update(J=float(self.J.value), tube_lower=lin.x - alpha, tube_upper=lin.x + alpha)
+            out.update(J=float(self.J.value), tube_lower=lin.x - alpha, tube_upper=lin.x + alpha,
+                       feedback_law=FeedbackLaw(lin.x.copy(), lin.u.copy(), self.K.copy(), self.dc.value.copy()))
         return status, out
+
+    def _finish(self, out, lin, x, d) -> dict:
+        # The accepted pass's law (iterated.iterate hands the accepted outcome here); none at a fallback.
+        self.feedback_law = out.get("feedback_law")
+        return super()._finish(out, lin, x, d)
 
     def solve(self, x, x_ref, u_ref, d) -> SolveResult:
         """One instant: the sequence of convex programs (item 5 of the module docstring).
