@@ -51,6 +51,35 @@ def _unknown_options(solver: str, options: dict, known) -> None:
             f"its settings are {', '.join(sorted(known))}")
 
 
+def _check_settings_object(solver: str, settings, options: dict) -> None:
+    """Refuse an option that ``settings`` (a solver's settings object) lacks or cannot take."""
+    _unknown_options(solver, options, [a for a in dir(settings) if not a.startswith("_")])
+    for key, value in options.items():
+        try:
+            setattr(settings, key, value)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"solver_options: {solver} setting {key!r} cannot be {value!r}: {exc}") from exc
+
+
+def _csc_ptr(cols: np.ndarray, n: int) -> np.ndarray:
+    """CSC column pointers of entries in column order ``cols`` (n columns)."""
+    return np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+
+
+def _upper_triangle(P_pattern, n: int) -> tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray]]:
+    """The entries of a CSC pattern on or above the diagonal: ``(selection, (rows, ptr))``.
+
+    Clarabel and PIQP take the upper triangle of ``P``; the selection keeps CSC order. With no
+    ``P`` the selection is None and the pattern empty.
+    """
+    if P_pattern is None:
+        return None, (np.zeros(0, dtype=np.int64), np.zeros(n + 1, dtype=np.int64))
+    rows, ptr = P_pattern
+    cols = np.repeat(np.arange(n), np.diff(ptr))
+    upper = np.flatnonzero(rows <= cols)
+    return upper, (rows[upper], _csc_ptr(cols[upper], n))
+
+
 class InPlaceSolver:
     """Base of the adapters: a compiled problem, options checked, the solver built at the first solve."""
 
@@ -106,27 +135,13 @@ class ClarabelInPlace(InPlaceSolver):
         self._cones = dims_to_solver_cones(compiled.dims)
         if compiled.lower_bounds is not None or compiled.upper_bounds is not None:
             raise CompilationError("CLARABEL: cvxpy passed variable bounds, which Clarabel takes as rows")
-        n = compiled.n
-        if compiled.P_pattern is None:
-            self._upper, self._P_upper_pattern = None, (np.zeros(0, dtype=np.int64), np.zeros(n + 1, dtype=np.int64))
-        else:
-            rows, ptr = compiled.P_pattern
-            cols = np.repeat(np.arange(n), np.diff(ptr))
-            self._upper = np.flatnonzero(rows <= cols)  # CSC order is kept by the selection
-            upper_ptr = np.concatenate([[0], np.cumsum(np.bincount(cols[self._upper], minlength=n))])
-            self._P_upper_pattern = (rows[self._upper], upper_ptr)
+        self._upper, self._P_upper_pattern = _upper_triangle(compiled.P_pattern, compiled.n)
 
     @classmethod
     def check_options(cls, options):
         import clarabel
 
-        settings = clarabel.DefaultSettings()
-        _unknown_options("CLARABEL", options, [a for a in dir(settings) if not a.startswith("_")])
-        for key, value in options.items():
-            try:
-                setattr(settings, key, value)
-            except (TypeError, ValueError) as exc:
-                raise InvalidInputError(f"solver_options: CLARABEL setting {key!r} cannot be {value!r}: {exc}") from exc
+        _check_settings_object("CLARABEL", clarabel.DefaultSettings(), options)
 
     @property
     def cones(self) -> list:
@@ -304,37 +319,20 @@ class PiqpInPlace(InPlaceSolver):
         self._eq_sel = np.flatnonzero(rows < zero)
         self._in_sel = np.flatnonzero(rows >= zero)
         cols = np.repeat(np.arange(c.n), np.diff(ptr))
-        self._eq_pattern = (rows[self._eq_sel], np.concatenate([[0], np.cumsum(np.bincount(cols[self._eq_sel],
-                                                                                          minlength=c.n))]))
-        self._in_pattern = (rows[self._in_sel] - zero,
-                            np.concatenate([[0], np.cumsum(np.bincount(cols[self._in_sel], minlength=c.n))]))
-        if c.P_pattern is not None:
-            P_rows, P_ptr = c.P_pattern
-            P_cols = np.repeat(np.arange(c.n), np.diff(P_ptr))
-            self._upper = np.flatnonzero(P_rows <= P_cols)
-            self._P_pattern = (P_rows[self._upper],
-                               np.concatenate([[0], np.cumsum(np.bincount(P_cols[self._upper], minlength=c.n))]))
-        else:
-            self._upper = None
+        self._eq_pattern = (rows[self._eq_sel], _csc_ptr(cols[self._eq_sel], c.n))
+        self._in_pattern = (rows[self._in_sel] - zero, _csc_ptr(cols[self._in_sel], c.n))
+        self._upper, self._P_pattern = _upper_triangle(c.P_pattern, c.n)
 
     @classmethod
     def check_options(cls, options):
         import piqp
 
-        settings = piqp.SparseSolver().settings
-        _unknown_options("PIQP", options, [a for a in dir(settings) if not a.startswith("_")])
-        for key, value in options.items():
-            try:
-                setattr(settings, key, value)
-            except (TypeError, ValueError) as exc:
-                raise InvalidInputError(f"solver_options: PIQP setting {key!r} cannot be {value!r}: {exc}") from exc
+        _check_settings_object("PIQP", piqp.SparseSolver().settings, options)
 
     def _matrices(self, P_values, A_values):
         c = self.compiled
         n, zero = c.n, self._zero
-        P = sp.csc_matrix((np.zeros(0) if self._upper is None else P_values[self._upper],
-                           *(self._P_pattern if self._upper is not None else (np.zeros(0, dtype=np.int64),
-                                                                             np.zeros(n + 1, dtype=np.int64)))),
+        P = sp.csc_matrix((np.zeros(0) if self._upper is None else P_values[self._upper], *self._P_pattern),
                           shape=(n, n))
         A = sp.csc_matrix((A_values[self._eq_sel], *self._eq_pattern), shape=(zero, n))
         G = sp.csc_matrix((-A_values[self._in_sel], *self._in_pattern), shape=(c.m - zero, n))
