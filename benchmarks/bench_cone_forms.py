@@ -11,9 +11,10 @@ screening, Clarabel on the cone program) flies Sec. 5.1 (``climb_forward_land(0)
 Parameters are handed, right after the package's own solve, to Clarabel in four forms, interleaved:
 
 ``as compiled``
-    the package's problem as cvxpy compiles it (``backends.inplace.ClarabelInPlace``, its settings);
-``refinement 1``
-    the same data, ``iterative_refinement_max_iter = 1`` (``bench_clarabel.py`` for the whole range);
+    the package's problem as cvxpy compiles it (``backends.inplace.ClarabelInPlace``, its settings:
+    ``iterative_refinement_max_iter = 1``);
+``refinement 10``
+    the same data with Clarabel's own default, 10 refinement steps (``bench_clarabel.py`` for the range);
 ``condensed``
     the equality rows (initial state, LTV model (9), cvxpy's auxiliary definitions) eliminated:
     ``x = x_p + N y`` with ``N`` an orthonormal basis of their null space, and Clarabel on the reduced
@@ -44,7 +45,7 @@ import scipy.sparse as sp
 from _machine import package_revision, print_machine_section  # benchmarks/ is sys.path[0] when run as a script
 from _report import table
 
-FORMS = ("as compiled", "refinement 1", "condensed", "without (15)")
+FORMS = ("as compiled", "refinement 10", "condensed", "without (15)")
 
 
 def clarabel_solver(P, q, A, b, cones, settings):
@@ -110,7 +111,7 @@ def fly(scenario, n_steps):
     without = [c for c in ctrl._problem.constraints if all(c is not d for d in ctrl.constraints["(15)"])]
     small = ClarabelInPlace(CompiledProblem(cp.Problem(ctrl._problem.objective, without), "CLARABEL"),
                             ctrl.solver_options)
-    refine1 = copy_settings(adapter.settings, iterative_refinement_max_iter=1)
+    refine10 = copy_settings(adapter.settings, iterative_refinement_max_iter=10)
     records = collections.defaultdict(lambda: {"cpu": [], "iters": [], "status": [], "value": []})
     original = full.solve
 
@@ -121,7 +122,7 @@ def fly(scenario, n_steps):
         offset = data[4]
         candidates = {
             "as compiled": (clarabel_solver(P, data[1], A, data[3], adapter.cones, adapter.settings), offset),
-            "refinement 1": (clarabel_solver(P, data[1], A, data[3], adapter.cones, refine1), offset),
+            "refinement 10": (clarabel_solver(P, data[1], A, data[3], adapter.cones, refine10), offset),
             "condensed": condensed_solver(adapter, data, adapter.settings),
         }
         s_data = small.clarabel_data()
