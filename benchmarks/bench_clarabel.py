@@ -61,6 +61,35 @@ def record(scenario, n_steps: int | None):
     return program, solves, res
 
 
+def copy_settings(settings, **changes):
+    """A copy of Clarabel settings (``verbose`` off) with some fields changed.
+
+    Parameters
+    ----------
+    settings : clarabel.DefaultSettings
+        The settings to copy (a controller's: ``ClarabelInPlace.settings``).
+    **changes
+        Fields to set on the copy.
+
+    Returns
+    -------
+    clarabel.DefaultSettings
+    """
+    import clarabel
+
+    out = clarabel.DefaultSettings()
+    for key in dir(settings):
+        if not key.startswith("_"):
+            try:
+                setattr(out, key, getattr(settings, key))
+            except (AttributeError, TypeError):
+                pass
+    for key, value in changes.items():
+        setattr(out, key, value)
+    out.verbose = False
+    return out
+
+
 def replay(program, solves, max_iters) -> dict:
     """Solve every recorded problem with each setting; one in-place-updated solver per setting."""
     import clarabel
@@ -69,16 +98,9 @@ def replay(program, solves, max_iters) -> dict:
     for P_values, q, A_values, b, _ in solves:
         for m in max_iters:
             if m not in solvers:
-                settings = clarabel.DefaultSettings()  # the controller's settings, refinement changed
-                for key in dir(program.settings):
-                    if not key.startswith("_"):
-                        try:
-                            setattr(settings, key, getattr(program.settings, key))
-                        except (AttributeError, TypeError):
-                            pass
-                settings.iterative_refinement_max_iter = m
-                settings.iterative_refinement_enable = m > 0
-                settings.verbose = False
+                # the controller's settings, refinement changed
+                settings = copy_settings(program.settings, iterative_refinement_max_iter=m,
+                                         iterative_refinement_enable=m > 0)
                 P, A = program.matrices(P_values, A_values)
                 solvers[m] = clarabel.DefaultSolver(P, q, A, b, program.cones, settings)
             else:

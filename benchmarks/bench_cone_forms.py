@@ -44,6 +44,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from _machine import package_revision, print_machine_section  # benchmarks/ is sys.path[0] when run as a script
 from _report import table
+from bench_clarabel import copy_settings
 
 FORMS = ("as compiled", "refinement 10", "condensed", "without (15)")
 
@@ -55,24 +56,8 @@ def clarabel_solver(P, q, A, b, cones, settings):
     return clarabel.DefaultSolver(sp.csc_matrix(sp.triu(P)), q, sp.csc_matrix(A), b, cones, settings)
 
 
-def copy_settings(settings, **changes):
-    """A copy of Clarabel settings with some fields changed."""
-    import clarabel
-
-    out = clarabel.DefaultSettings()
-    for key in dir(settings):
-        if not key.startswith("_"):
-            try:
-                setattr(out, key, getattr(settings, key))
-            except (AttributeError, TypeError):
-                pass
-    for key, value in changes.items():
-        setattr(out, key, value)
-    out.verbose = False
-    return out
-
-
 def timed(solver):
+    """Solve, and return the solution with the CPU seconds of ``solve()``."""
     start = time.process_time()
     sol = solver.solve()
     return sol, time.process_time() - start
