@@ -216,6 +216,9 @@ HORIZON = 3
 ALGORITHM = "iterated"
 #: The convex solver of every run (the package default).
 SOLVER = "CLARABEL"
+#: The QP solver of the QP-first screening in front of it (what ``"auto"`` picks at these horizons;
+#: a named ``solver`` is screened only when ``qp_solver`` is named too).
+QP_SOLVER = "DAQP"
 #: The reading of the last move of the warm start (16) and the bounds of Algorithm 2's later passes
 #: the figures fly: the controllers' defaults (docs/design.md, decisions 7 and 10).
 WARM_START = inspect.signature(PlainNMPC).parameters["warm_start"].default
@@ -296,7 +299,8 @@ def _simulate_key(key: RunKey) -> tuple[SimulationResult, np.ndarray]:
     scenario = _scenario(scenario_name, seed)
     extra = {"wind_bound": scenario.wind_bound} if algorithm in _ROBUST else {}
     controller = _PlanRecorder(ALGORITHMS[algorithm](DiscreteModel(Quadcopter()), scenario.Q, scenario.R,
-                                                     horizon=horizon, solver=SOLVER, **extra, **dict(options)))
+                                                     horizon=horizon, solver=SOLVER, qp_solver=QP_SOLVER,
+                                                     **extra, **dict(options)))
     with warnings.catch_warnings():
         # cvxpy warns at every "optimal_inaccurate" solve; the log keeps every status anyway.
         warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)

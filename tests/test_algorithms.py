@@ -18,6 +18,7 @@ import scipy.optimize
 from conftest import ROBUST, make_controller
 
 import contractive_mpc as cm
+from contractive_mpc.algorithms import PassBounds, PassOutcome
 from contractive_mpc.algorithms.iterated import iterate
 from contractive_mpc.errors import InvalidInputError, SolverNotSupportedError
 from contractive_mpc.linearization import linearize_rollout
@@ -331,3 +332,81 @@ def test_monte_carlo_trajectories_stay_inside_the_outer_tube(model, climb, runs)
             total += 1
     print(f"tube containment: {total - escapes}/{total}")
     assert escapes == 0
+
+
+# ---------------------------------------------------------------- the public pass methods (issue 18)
+def off_reference_instant(scenario, offset=0.1, N=3):
+    """An instant of Sec. 5.1 with every state 0.1 off the reference and no wind estimate."""
+    x_ref, u_ref = hover_step_inputs(scenario, N=N)
+    return x_ref[0] + offset, x_ref, u_ref, np.zeros((N, 3))
+
+
+def test_algorithm1_is_the_composition_of_the_public_pass_methods(model, climb):
+    """PlainNMPC.solve is check_inputs, warm_start (16), linearize, bounds_at, solve_pass, conclude and remember:
+    composed by hand on a second controller they give the same sequence, bounds and cost, at two instants."""
+    auto, manual = make("tube", model, climb), make("tube", model, climb)
+    x, x_ref, u_ref, d = off_reference_instant(climb)
+    for _ in range(2):
+        res = auto.solve(x, x_ref, u_ref, d)
+        x_c, x_ref_c, u_ref_c, d_c = manual.check_inputs(x, x_ref, u_ref, d)
+        lin = manual.linearize(x_c, manual.warm_start(u_ref_c), d_c)
+        bounds = manual.bounds_at(lin, x_ref_c, u_ref_c)
+        outcome = manual.solve_pass(lin, x_ref_c, u_ref_c, bounds)
+        assert isinstance(outcome, PassOutcome) and outcome.accepted and outcome.status == cp.OPTIMAL
+        got = manual.conclude((outcome,), outcome, bounds, x=x_c, d=d_c, start=0.0)
+        manual.remember(got)
+        np.testing.assert_array_equal(got.u, res.u)
+        assert (got.J, got.J0, got.J0_delta, got.J_delta, got.path, got.solver) == (
+            res.J, res.J0, res.J0_delta, res.J_delta, res.path, res.solver)
+        np.testing.assert_array_equal(got.tube_upper, res.tube_upper)
+        assert bounds.J0 == pytest.approx(manual.nominal_cost(lin, x_ref_c, u_ref_c), rel=1e-15)
+        x = model.step(x, res.u0, d[0])
+
+
+def test_a_pass_that_cannot_be_applied_says_so_and_the_result_falls_back(model, climb):
+    """With du frozen at 0 (a constraint of your own) and the bound of (15) a quarter of what du = 0 costs, the pass is
+    infeasible: not accepted, no sequence, and conclude applies the warm start with fallback=True (Remark 3)."""
+    ctrl = make("contractive", model, climb)
+    ctrl.add_constraint("freeze", lambda p: p.du == 0)
+    x, x_ref, u_ref, d = ctrl.check_inputs(*off_reference_instant(climb))
+    lin = ctrl.linearize(x, ctrl.warm_start(u_ref), d)
+    instant = ctrl.bounds_at(lin, x_ref, u_ref)
+    assert ctrl.solve_pass(lin, x_ref, u_ref, instant).accepted  # du = 0 attains J0 itself: feasible
+    outcome = ctrl.solve_pass(lin, x_ref, u_ref, PassBounds(J0=0.25 * instant.J0))
+    assert not outcome.accepted and outcome.u is None and np.isnan(outcome.J) and np.isnan(outcome.step)
+    assert outcome.status != cp.OPTIMAL and outcome.bounds.J0 == 0.25 * instant.J0
+    res = ctrl.conclude((outcome,), None, instant, x=x, d=d, start=0.0)
+    assert res.fallback and res.status == outcome.status
+    np.testing.assert_array_equal(res.u, lin.u)
+    assert res.J == res.J0 == instant.J0
+
+
+def test_iterate_uses_no_private_member_of_the_controller():
+    """Algorithm 2 rests on the public pass methods only: no ``controller._name`` in iterated.py."""
+    import ast
+    import inspect
+
+    from contractive_mpc.algorithms import iterated
+
+    tree = ast.parse(inspect.getsource(iterated))
+    private = [node.attr for node in ast.walk(tree) if isinstance(node, ast.Attribute)
+               and isinstance(node.value, ast.Name) and node.value.id in ("controller", "self")
+               and node.attr.startswith("_")]
+    assert private == []
+
+
+def test_a_named_solver_solves_every_problem_and_the_result_says_which(model, climb):
+    """solver="auto" screens (15) with a QP solver, which settles the nominal step; a named solver solves the whole
+    problem itself, unless qp_solver is named too; SolveResult.solver names the solver that settled the step."""
+    step = off_reference_instant(climb, offset=0.0)
+    auto = make_controller("contractive", model, climb, horizon=3)
+    named = make_controller("contractive", model, climb, horizon=3, solver="SCS")
+    screened = make_controller("contractive", model, climb, horizon=3, solver="SCS", qp_solver="DAQP")
+    assert (auto.solver, auto.qp_solver) == ("CLARABEL", "DAQP")
+    assert (named.solver, named.qp_solver) == ("SCS", None)
+    assert (screened.solver, screened.qp_solver) == ("SCS", "DAQP")
+    a, n, s = auto.solve(*step), named.solve(*step), screened.solve(*step)
+    assert (a.path, a.solver) == ("qp", "DAQP")
+    assert (n.path, n.solver) == ("socp", "SCS")
+    assert (s.path, s.solver) == ("qp", "DAQP")
+    np.testing.assert_allclose(n.u, a.u, atol=1e-2)  # SCS's first-order accuracy

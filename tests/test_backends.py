@@ -17,7 +17,7 @@ from conftest import make_controller as make
 
 import contractive_mpc as cm
 from contractive_mpc.algorithms.backends import SCREEN_RTOL, DirectSolve
-from contractive_mpc.algorithms.plain import assign
+from contractive_mpc.algorithms.base import assign
 from contractive_mpc.errors import InvalidInputError, NonFinitePredictionError, SolverNotSupportedError
 from contractive_mpc.scenarios import climb_forward_land, spiral_descent
 from contractive_mpc.simulation import simulate
@@ -261,8 +261,8 @@ def test_the_cone_forms_of_15_and_21_are_the_paper_costs(model, climb):
     assert float(cp.norm(ctrl.worst_case_residual).value) ** 2 == pytest.approx(float(ctrl.J_delta.value), rel=1e-10)
     assert float(ctrl.J_delta.value) == pytest.approx(res.J_delta, rel=1e-6)
     # The numeric checks of the screening compute the same quantities.
-    assert ctrl._cost_value() == pytest.approx(float(ctrl.J.value), rel=1e-12)
-    assert np.sum(ctrl._worst_case_residual_value() ** 2) == pytest.approx(float(ctrl.J_delta.value), rel=1e-12)
+    assert ctrl.cost_value() == pytest.approx(float(ctrl.J.value), rel=1e-12)
+    assert np.sum(ctrl.worst_case_residual_value() ** 2) == pytest.approx(float(ctrl.J_delta.value), rel=1e-12)
 
 
 def test_the_compiled_data_are_cvxpys(model, climb):
@@ -274,3 +274,28 @@ def test_the_compiled_data_are_cvxpys(model, climb):
     full.compiled._check_against(None)  # raises on a difference
     data = full.compiled.form()
     assert data.A.shape == (full.compiled.m, full.compiled.n)
+
+
+def test_the_numpy_twins_of_15_and_21_equal_their_cvxpy_expressions_at_recorded_states(model, climb):
+    """Each cone bound is declared once (ConvexController.cone) with a numpy twin of its residual; at states a
+    closed loop of Sec. 5.1 recorded, after the screened solve and after the whole cone program, the twins of (15)
+    and (21) equal cvxpy's value of the same expressions, and the screening's test agrees with cvxpy's violation."""
+    run = simulate(make("iterated", model, climb), climb, n_steps=40)
+    screened = make("tube", model, climb)
+    whole = make("tube", model, climb, qp_solver=None)
+    assert set(screened.cone_bounds) == {"(15)", "(21)"}
+    N = screened.horizon
+    for k in range(0, 40, 8):
+        x_ref, u_ref = climb.reference(climb.Ts * (k + np.arange(N + 1)))
+        step = (run.x[k], x_ref, u_ref[:N], np.tile(run.wind[k], (N, 1)))
+        for ctrl in (screened, whole):
+            ctrl.solve(*step)
+            for label, bound in ctrl.cone_bounds.items():
+                np.testing.assert_allclose(bound.value(), bound.residual.value, rtol=1e-11, atol=1e-11,
+                                           err_msg=f"{label} at step {k}")
+                violation = float(bound.constraint.violation())
+                if bound.holds():  # the screening's test accepts only what cvxpy finds satisfied
+                    assert violation <= SCREEN_RTOL * float(bound.root.value) * (1 + 1e-9), (label, k)
+                else:
+                    assert violation > 0, (label, k)
+    assert run.summary()["qp_share"] < 1  # the recorded states include instants where a cone needed the cone solver

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from conftest import OneDofForcePlant
 
+from contractive_mpc.algorithms.tube import outer_tube, outer_tube_recursion
 from contractive_mpc.discretization import DiscreteModel
 from contractive_mpc.linearization import Linearization, RemainderBound, linearize, linearize_rollout
 from contractive_mpc.models import Pendulum, Quadcopter
@@ -407,29 +408,34 @@ def test_bound_and_bound_many_equal_the_quadratic_form(quad_bound):
         np.testing.assert_allclose(quad_bound.bound(dz[k]), ref[k], rtol=1e-13, atol=0)
 
 
-def _reference_tube(A, B_d, rho, bound):
-    """The outer tube recursion of algorithms/tube.py, stage by stage with the definition of the bound."""
-    N, nx = A.shape[0], A.shape[1]
-    nu = bound.M.shape[1] - nx - B_d.shape[2]
-    w = np.zeros((N + 1, nx))
-    for i in range(N):
-        r = _einsum_bound(bound.M, np.concatenate([w[i], np.zeros(nu), rho[i]]))
-        w[i + 1] = np.abs(A[i]) @ w[i] + np.abs(B_d[i]) @ rho[i] + r
-    return w
-
-
 @pytest.mark.parametrize("n", [1, 3, 10])
 def test_tube_widths_equal_the_stage_by_stage_recursion(dm, quad, quad_bound, n):
-    """RemainderBound.tube_widths (blocks of M, stage terms batched) equals the recursion w_{i+1} = |A_i| w_i +
-    |B_d,i| rho_i + bound((w_i, 0, rho_i)) to 1e-13, at disturbance radii that differ by stage."""
+    """RemainderBound.tube_widths (blocks of M, stage terms batched; tube.outer_tube) equals the readable loop
+    tube.outer_tube_recursion, w_{i+1} = |A_i| w_i + |B_d,i| rho_i + bound((w_i, 0, rho_i)), to 1e-13, at
+    disturbance radii that differ by stage."""
     u, d = _random_inputs(quad, n, seed=31 + n)
     x0 = np.zeros(NX)
     x0[3:6], x0[9:12] = [1.0, -0.5, 0.2], [0.2, -0.1, 0.3]
     lin = linearize_rollout(dm, x0, u, d)
     rho = 1.0 + np.abs(lin.d)
-    ref = _reference_tube(lin.A, lin.B_d, rho, quad_bound)
+    ref = outer_tube_recursion(lin, quad_bound, rho)
     np.testing.assert_allclose(quad_bound.tube_widths(lin.A, lin.B_d, rho), ref, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(outer_tube(lin, quad_bound, rho), ref, rtol=1e-13, atol=0)
     assert ref[-1].min() >= 0 and ref[-1].max() > 0.01  # a tube, not zeros
+
+
+def test_the_recursion_is_the_definition_of_the_bound_stage_by_stage(dm, quad, quad_bound):
+    """outer_tube_recursion adds, at each stage, the remainder bound 1/2 dz^T M_j dz at dz = (w_i, 0, rho_i)."""
+    u, d = _random_inputs(quad, 4, seed=41)
+    x0 = np.zeros(NX)
+    x0[3:6] = [0.8, 0.3, -0.4]
+    lin = linearize_rollout(dm, x0, u, d)
+    rho = 1.0 + np.abs(lin.d)
+    w = outer_tube_recursion(lin, quad_bound, rho)
+    nu = lin.B_u.shape[2]
+    for i in range(lin.A.shape[0]):
+        r = _einsum_bound(quad_bound.M, np.concatenate([w[i], np.zeros(nu), rho[i]]))
+        np.testing.assert_allclose(w[i + 1], np.abs(lin.A[i]) @ w[i] + np.abs(lin.B_d[i]) @ rho[i] + r, rtol=1e-13)
 
 
 def test_tube_widths_of_the_pendulum_with_an_asymmetric_bound(pend_dm, pend_bound):
@@ -439,7 +445,7 @@ def test_tube_widths_of_the_pendulum_with_an_asymmetric_bound(pend_dm, pend_boun
     bound = RemainderBound(M=M, lower=pend_bound.lower, upper=pend_bound.upper, safety=1.0)
     lin = linearize_rollout(pend_dm, np.array([0.3, -0.2]), rng.uniform(-2, 2, (6, 1)), rng.uniform(-0.5, 0.5, (6, 1)))
     rho = np.full((6, 1), 0.4)
-    np.testing.assert_allclose(bound.tube_widths(lin.A, lin.B_d, rho), _reference_tube(lin.A, lin.B_d, rho, bound),
+    np.testing.assert_allclose(bound.tube_widths(lin.A, lin.B_d, rho), outer_tube_recursion(lin, bound, rho),
                                rtol=1e-13, atol=0)
 
 

@@ -10,7 +10,7 @@ The cost (12) is the squared norm of one stacked residual,
 ``J = |r|^2`` with ``r = (L_Q (x_i - x_ref,i))_i, (L_R (u_i - u_ref,i))_i, L_P (x_N - x_ref,N)``,
 so (15) is the second-order cone ``|r| <= sqrt(J0)``: the same set, one cone. Written
 literally as ``J <= J0``, cvxpy makes one cone per term of (12) plus their epigraph, and
-Clarabel needs 11 instead of 8 iterations at N = 50 (16.0 against 10.9 ms per solve, measured).
+Clarabel needs more iterations and time per solve (measured: docs/design.md, "Facts measured").
 The Parameter is ``sqrt_J0``; :meth:`ContractiveNMPC.dual` reports the multiplier of
 (15) as the paper writes it, ``lambda = mu / (2 sqrt(J0))`` for the multiplier ``mu`` of
 the cone form (the two Lagrangians have the same stationary point).
@@ -33,8 +33,8 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from .backends import SCREEN_RTOL, ConeCheck
-from .plain import PlainNMPC, assign
+from .base import PassBounds, assign
+from .plain import PlainNMPC
 
 
 class ContractiveNMPC(PlainNMPC):
@@ -46,34 +46,21 @@ class ContractiveNMPC(PlainNMPC):
     """
 
     name = "contractive"
-    compile_memory_quadratic = 0.12  # 1277 MiB at N = 100 (plain.COMPILE_MEMORY_SHARE)
+    compile_memory_quadratic = 0.12  # fit of the measured compile peak (docs/design.md, "Facts measured")
 
-    def _extra_constraints(self) -> dict[str, list[cp.Constraint]]:
-        constraints = super()._extra_constraints()
+    def constraint_groups(self) -> dict[str, list[cp.Constraint]]:
+        """(14) and (15): ``J(k) <= J0(k)`` as the cone ``|r| <= sqrt(J0)``, ``J = |r|^2``."""
+        groups = super().constraint_groups()
         self.sqrt_J0 = cp.Parameter(nonneg=True, name="sqrt_J0", value=0.0)
-        constraints["(15)"] = [cp.norm(self.cost_residual) <= self.sqrt_J0]  # J(k) <= J0(k), J = |r|^2
-        return constraints
+        groups["(15)"] = self.cone("(15)", self.cost_residual, self.sqrt_J0, value=self.cost_residual_value)
+        return groups
 
-    def _cone_check(self, label: str) -> ConeCheck:
-        if label != "(15)":
-            return super()._cone_check(label)
-        # |r| <= sqrt(J0) at the QP point, in numpy (cvxpy's own evaluation takes 0.16 ms).
-        return ConeCheck(label, self.constraints[label],
-                         lambda: np.sqrt(self._cost_value()) <= float(self.sqrt_J0.value) * (1.0 + SCREEN_RTOL))
+    def set_parameters(self, lin, x_ref, u_ref, bounds: PassBounds) -> None:
+        super().set_parameters(lin, x_ref, u_ref, bounds)
+        assign(self.sqrt_J0, np.sqrt(bounds.J0))
 
-    def _prepare(self, lin, x_ref, u_ref, bounds) -> dict:
-        extra = super()._prepare(lin, x_ref, u_ref, bounds)
-        assign(self.sqrt_J0, np.sqrt(bounds["J0"]))
-        return extra
-
-    def _bound_roots(self) -> dict[str, cp.Parameter]:
-        return {**super()._bound_roots(), "(15)": self.sqrt_J0}
-
-    def _bound_norms(self) -> dict:
-        return {**super()._bound_norms(), "(15)": lambda: float(np.sqrt(self._cost_value()))}
-
-    def _math(self) -> list[tuple[str, str, str]]:
-        return super()._math() + [
+    def equations(self) -> list[tuple[str, str, str]]:
+        return super().equations() + [
             ("(15)", r"\mathcal J(k) \le \mathcal J_0(k) \iff \|r\|_2 \le \sqrt{\mathcal J_0(k)},\quad "
                      r"\mathcal J = \|r\|_2^2 \text{ (the same set: exact)}",
              "J(k) <= J0(k), J0 the cost of the warm start (16); written as the cone |r| <= sqrt(J0) with "

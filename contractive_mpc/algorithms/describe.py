@@ -6,26 +6,50 @@ paper's symbols, and what every Parameter of the code stands for. The cvxpy obje
 themselves (``print(ctrl.constraints["(15)"][0])``) show the same constraint as cvxpy sees it,
 with the weight factors inline.
 
-Each problem class lists its own groups in ``_math()`` (the plain groups here, (15) in
-:mod:`.contractive`, (21) in :mod:`.tube`), next to the code that builds them; groups added with
-``add_constraint`` are printed as cvxpy prints them.
+Each problem class lists its own groups in its ``equations()`` hook (the plain groups here, (15)
+in :mod:`.contractive`, (21) in :mod:`.tube`), next to the code that builds them; groups added
+with ``add_constraint`` are printed as cvxpy prints them. The symbol list names only the symbols
+the printed equations use.
 """
 
 from __future__ import annotations
 
-#: What the Parameters and Variables of the problems stand for, in the paper's symbols.
+import re
+
+#: What the Parameters and Variables of the problems stand for, in the paper's symbols:
+#: ``(code names, LaTeX, meaning, marks)``; a row is listed when its code names or its marks
+#: (how the plain text of the equations writes the symbol) occur in the printed equations.
 SYMBOLS = (
     ("dx, du", r"\tilde x_{k+i|k},\ \tilde u_{k+i|k}",
-     "deviations from the linearization trajectory (x^r, u^r), eq. (10): the decision"),
+     "deviations from the linearization trajectory (x^r, u^r), eq. (10): the decision", ()),
     ("x_lin, u_lin", r"x^r_{k+i|k},\ u^r_{k+i|k}",
-     "linearization trajectory: the nonlinear prediction under the warm start u^0 (16)"),
-    ("x_ref, u_ref", r"x^{ref}_{k+i},\ u^{ref}_{k+i}", "the maneuver's reference (u_ref: the equilibrium input)"),
-    ("A, B_u", r"A_{k+i|k},\ B_{u,k+i|k}", "Jacobians (11) of the discrete map along (x^r, u^r)"),
-    ("c", r"c_i = F(x^r_i, u^r_i, d_i) - x^r_{i+1}", "residual of the trajectory (zero along a rollout)"),
-    ("e_x, e_u", r"x^r_i - x^{ref}_i,\ u^r_i - u^{ref}_i", "offsets of the linearization trajectory"),
-    ("L_Q, L_R, L_P", r"L^T L = Q,\ R,\ P_{k|k}", "factors of the weights of (12)"),
-    ("L_P_e_N", r"L_P (x^r_N - x^{ref}_N)", "one Parameter, so the problem stays DPP"),
+     "linearization trajectory: the nonlinear prediction under the warm start u^0 (16)", ("x^r", "u^r")),
+    ("x_ref, u_ref", r"x^{ref}_{k+i},\ u^{ref}_{k+i}", "the maneuver's reference (u_ref: the equilibrium input)", ()),
+    ("A, B_u", r"A_{k+i|k},\ B_{u,k+i|k}", "Jacobians (11) of the discrete map along (x^r, u^r)", ("A_i", "B_u,i")),
+    ("c", r"c_i = F(x^r_i, u^r_i, d_i) - x^r_{i+1}", "residual of the trajectory (zero along a rollout)", ("c_i",)),
+    ("e_x, e_u", r"x^r_i - x^{ref}_i,\ u^r_i - u^{ref}_i", "offsets of the linearization trajectory", ()),
+    ("L_Q, L_R, L_P", r"L^T L = Q,\ R,\ P_{k|k}", "factors of the weights of (12)", ()),
+    ("L_P_e_N", r"L_P (x^r_N - x^{ref}_N)", "one Parameter, so the problem stays DPP", ()),
+    ("sqrt_J0", r"\sqrt{\mathcal J_0(k)}", "root of the bound of (15)", ("sqrt(J0)",)),
+    ("tube_weight", r"\|L_Q w_i\|,\ \|L_P w_N\|", "weights of the outer tube's half-widths w_i (20)", ("w_i",)),
+    ("sqrt_J0_delta", r"\sqrt{\mathcal J^\Delta_0(k)}", "root of the bound of (21)", ("sqrt(J0^Delta)",)),
 )
+
+
+def _mentions(text: str, token: str) -> bool:
+    """Whether ``token`` occurs in ``text`` as a symbol (not inside a longer name)."""
+    return re.search(rf"(?<![A-Za-z0-9]){re.escape(token)}(?![A-Za-z0-9])", text) is not None
+
+
+def used_symbols(ctrl) -> list[tuple[str, str, str]]:
+    """``(code, LaTeX, meaning)`` of the :data:`SYMBOLS` the controller's printed equations use."""
+    text = " ".join(entry[2] for entry in _entries(ctrl))
+    out = []
+    for code, latex, meaning, marks in SYMBOLS:
+        tokens = [name.strip() for name in code.split(",")] + list(marks)
+        if any(_mentions(text, token) for token in tokens):
+            out.append((code, latex, meaning))
+    return out
 
 
 def plain_groups(ctrl) -> list[tuple[str, str, str]]:
@@ -49,7 +73,7 @@ def plain_groups(ctrl) -> list[tuple[str, str, str]]:
 
 def _user_groups(ctrl) -> list[tuple[str, str, str]]:
     out = []
-    for label, (group, penalty) in ctrl._user_groups.items():
+    for label, (group, penalty) in ctrl.user_groups().items():
         # cvxpy prints p.x[1:, 6] as x_lin + dx[1:4, 6]: the indexing applies to the sum (x_lin + dx).
         text = ("; ".join(str(c) for c in group) + "  [x_lin + dx is p.x, u_lin + du is p.u]"
                 + (" (softened: slack penalised in the objective)" if penalty is not None else ""))
@@ -58,7 +82,7 @@ def _user_groups(ctrl) -> list[tuple[str, str, str]]:
 
 
 def _entries(ctrl) -> list[tuple[str, str, str]]:
-    return ctrl._math() + _user_groups(ctrl)
+    return ctrl.equations() + _user_groups(ctrl)
 
 
 def _header(ctrl) -> str:
@@ -72,7 +96,7 @@ def as_text(ctrl) -> str:
     for label, _, text in _entries(ctrl):
         lines.append(f"  [{label}] {text}")
     lines.append("  symbols:")
-    lines += [f"    {code}: {meaning}" for code, _, meaning in SYMBOLS]
+    lines += [f"    {code}: {meaning}" for code, _, meaning in used_symbols(ctrl)]
     return "\n".join(lines)
 
 
@@ -84,5 +108,5 @@ def as_markdown(ctrl) -> str:
         cell = f"${latex}$" if not latex.startswith(r"\texttt") else f"`{text}`"
         rows.append(f"| `{label}` | {cell} |")
     rows += ["", "| code | symbol | meaning |", "|---|---|---|"]
-    rows += [f"| `{code}` | ${latex}$ | {meaning} |" for code, latex, meaning in SYMBOLS]
+    rows += [f"| `{code}` | ${latex}$ | {meaning} |" for code, latex, meaning in used_symbols(ctrl)]
     return "\n".join(rows)

@@ -33,12 +33,10 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 from ..errors import InvalidInputError
 from ..threads import single_blas_thread
 from ..validation import as_array, choice, positive_float, positive_int
-from .plain import PlainNMPC
+from .base import ConvexController
 from .result import SolveResult
 from .tube import TubeRobustNMPC
 
@@ -46,14 +44,14 @@ from .tube import TubeRobustNMPC
 ITERATION_BOUNDS = ("previous_pass", "instant")
 
 
-def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 3, tolerance: float = 1e-3,
+def iterate(controller: ConvexController, x, x_ref, u_ref, d, *, max_iterations: int = 3, tolerance: float = 1e-3,
             u_init=None, bounds: str = "previous_pass") -> SolveResult:
     """Algorithm 2 at one instant, for any problem class of the package.
 
     Parameters
     ----------
-    controller : PlainNMPC or a subclass
-        Supplies the convex problem solved at each pass.
+    controller : ConvexController
+        Supplies the convex problem solved at each pass (:class:`PlainNMPC` or a subclass).
     x, x_ref, u_ref, d
         As for :meth:`PlainNMPC.solve`.
     max_iterations : int, optional
@@ -69,8 +67,9 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
     -------
     SolveResult
         With ``iterations``, ``iteration_costs`` (``J^{*,q}``), ``iteration_steps``
-        (``||u^{*,q} - u^{*,q-1}||_inf``) and ``iteration_paths``. ``J0`` and ``J0_delta`` are
-        the bounds of the first pass (the instant's). The controller's warm start is updated.
+        (``||u^{*,q} - u^{*,q-1}||_inf``), ``iteration_paths`` and ``iteration_solvers``. ``J0``
+        and ``J0_delta`` are the bounds of the first pass (the instant's). The controller's warm
+        start is updated.
 
     Notes
     -----
@@ -78,51 +77,38 @@ def iterate(controller: PlainNMPC, x, x_ref, u_ref, d, *, max_iterations: int = 
     values, ``controller.dual``) hold the last pass attempted, which is the accepted one
     unless a later pass was infeasible or failed.
     """
-    with single_blas_thread():  # the passes' small dense products gain nothing from BLAS threads
-        return _iterate(controller, x, x_ref, u_ref, d, max_iterations=max_iterations, tolerance=tolerance,
-                        u_init=u_init, bounds=bounds)
-
-
-def _iterate(controller, x, x_ref, u_ref, d, *, max_iterations, tolerance, u_init, bounds) -> SolveResult:
-    """Algorithm 2 at one instant; see :func:`iterate`."""
     start = time.perf_counter()
-    if not isinstance(controller, PlainNMPC):
+    if not isinstance(controller, ConvexController):
         raise InvalidInputError(f"controller: expected a problem class of the package (PlainNMPC or a subclass), "
                                 f"got {type(controller).__name__}")
     max_iterations = positive_int("max_iterations", max_iterations)
     tolerance = positive_float("tolerance", tolerance)
     bounds = choice("bounds", bounds, ITERATION_BOUNDS)
-    x, x_ref, u_ref, d = controller._check_step_inputs(x, x_ref, u_ref, d)
-    u0 = (controller.warm_start(u_ref) if u_init is None
-          else as_array("u_init", u_init, (controller.horizon, controller.model.nu)))
-    lin = controller._linearize(x, u0, d)  # Step 1-3 at q = 0
-    instant = controller._instant_bounds(lin, x_ref, u_ref)  # J0(k), J0^Delta(k) of u^0
-    pass_bounds = instant
-    accepted, accepted_lin, status, accepted_status = None, lin, "not solved", None
-    costs, steps, paths = [], [], []
-    for q in range(max_iterations):
-        if q > 0:  # Step 6 "else": u^q = u^{*,q-1}, back to Step 2
-            lin = controller._linearize(x, accepted["u"], d)
-            if bounds == "previous_pass":  # (41)-(42): bounded by the previous pass's cost
-                pass_bounds = controller._instant_bounds(lin, x_ref, u_ref)
-        status, out = controller._solve_linearized(lin, x_ref, u_ref, pass_bounds)  # Step 4-5
-        paths.append(out["path"])
-        if "u" not in out:  # infeasible or failed: stop, keep the last accepted iterate
-            break
-        accepted, accepted_lin, accepted_status = out, lin, status
-        costs.append(out["J"])
-        steps.append(float(np.max(np.abs(out["u"] - lin.u))))
-        if steps[-1] <= tolerance:  # Step 6
-            break
-    if accepted is not None:
-        status, out = accepted_status, accepted
-    else:
-        out = {}
-    result = controller._result(status, out, accepted_lin if accepted is not None else lin, instant, start, x=x,
-                                d=d, paths=tuple(paths), iterations=max(len(costs), 1),
-                                iteration_costs=tuple(costs), iteration_steps=tuple(steps),
-                                iteration_paths=tuple(paths))
-    controller._previous = result.u
+    x, x_ref, u_ref, d = controller.check_inputs(x, x_ref, u_ref, d)
+    N, nu = controller.horizon, controller.model.nu
+    with single_blas_thread():  # the passes' small dense products gain nothing from BLAS threads
+        u = controller.warm_start(u_ref) if u_init is None else as_array("u_init", u_init, (N, nu))  # u^0
+        lin = controller.linearize(x, u, d)  # Step 1-3 at q = 0
+        instant = pass_bounds = controller.bounds_at(lin, x_ref, u_ref)  # J0(k), J0^Delta(k) of u^0
+        passes, accepted = [], []
+        for q in range(max_iterations):
+            if q > 0:  # Step 6 "else": u^q = u^{*,q-1}, back to Step 2
+                lin = controller.linearize(x, accepted[-1].u, d)
+                if bounds == "previous_pass":  # (41)-(42): bounded by the previous pass's cost
+                    pass_bounds = controller.bounds_at(lin, x_ref, u_ref)
+            outcome = controller.solve_pass(lin, x_ref, u_ref, pass_bounds)  # Step 4-5
+            passes.append(outcome)
+            if not outcome.accepted:  # infeasible or failed: stop, keep the last accepted iterate
+                break
+            accepted.append(outcome)
+            if outcome.step <= tolerance:  # Step 6: ||u^{*,q} - u^{*,q-1}||_inf <= eps
+                break
+        result = controller.conclude(
+            tuple(passes), accepted[-1] if accepted else None, instant, x=x, d=d, start=start,
+            iterations=max(len(accepted), 1), iteration_costs=tuple(p.J for p in accepted),
+            iteration_steps=tuple(p.step for p in accepted), iteration_paths=tuple(p.path for p in passes),
+            iteration_solvers=tuple(p.solver for p in passes))
+    controller.remember(result)
     return result
 
 

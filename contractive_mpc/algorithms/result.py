@@ -54,6 +54,11 @@ class SolveResult:
         cone constraint needed the cone solver.
     iteration_paths : tuple of str
         The path of each pass (Algorithm 2).
+    solver : str
+        The solver that settled the step (cvxpy name): the QP solver when ``path`` is ``"qp"``,
+        the cone solver when it is ``"socp"``; ``""`` for a controller that does not say.
+    iteration_solvers : tuple of str
+        The solver that settled each pass (Algorithm 2).
     """
 
     status: str
@@ -75,6 +80,8 @@ class SolveResult:
     tube_upper: np.ndarray | None = field(default=None, repr=False)
     path: str = "qp"
     iteration_paths: tuple[str, ...] = ()
+    solver: str = ""
+    iteration_solvers: tuple[str, ...] = ()
 
     @property
     def u0(self) -> np.ndarray:

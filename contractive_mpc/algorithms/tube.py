@@ -48,9 +48,8 @@ DPP) and (21) ``J^Delta(k) <= J0^Delta(k)`` is a second-order cone constraint.
 As for (15) (:mod:`~contractive_mpc.algorithms.contractive`), ``J^Delta = |v|^2`` for the
 stacked vector ``v = (|L_Q x^_i - ..| + |L_Q w_i|)_i, |L_R (u - u_ref)|, |L_P ..| + |L_P w_N|``,
 so (21) is written ``|v| <= sqrt(J0^Delta)``: N + 1 small cones for the stage norms and
-one for ``|v|``, instead of a cone and an epigraph per squared term (through
-``Problem.solve`` the step time grew 4.7-4.9x from N = 10 to N = 50 with the literal form,
-4.0x with this one; measured).
+one for ``|v|``, instead of a cone and an epigraph per squared term (it grows more slowly with N;
+measured: docs/design.md, "Facts measured").
 """
 
 from __future__ import annotations
@@ -64,16 +63,15 @@ from ..discretization import DiscreteModel
 from ..errors import InvalidInputError
 from ..linearization import Linearization, RemainderBound, linearize_rollout
 from ..validation import positive_float
-from .backends import SCREEN_RTOL, ConeCheck
+from .base import PassBounds, assign
 from .contractive import ContractiveNMPC
-from .plain import assign
 
 
 @lru_cache(maxsize=8)
 def envelope_remainder_bound(model: DiscreteModel, wind_bound: float) -> RemainderBound:
     """The remainder bound over the model's state envelope, inputs U and winds ``|d| <= wind_bound``.
 
-    Cached per model, since sampling the Hessians takes about half a second.
+    Cached per model, since sampling the Hessians takes a noticeable fraction of a second.
     """
     m = model.model
     x_lo, x_hi = m.state_envelope
@@ -82,8 +80,12 @@ def envelope_remainder_bound(model: DiscreteModel, wind_bound: float) -> Remaind
     return RemainderBound.from_envelope(model, lower, upper)
 
 
-def outer_tube(lin: Linearization, remainder: RemainderBound, disturbance_radius) -> np.ndarray:
-    """Half-widths of the outer tube along a linearization (see the module docstring).
+def outer_tube_recursion(lin: Linearization, remainder: RemainderBound, disturbance_radius) -> np.ndarray:
+    """The outer tube (20) as the loop the module docstring writes, stage by stage.
+
+    ``w_{i+1} = |A_i| w_i + |B_d,i| rho_i + r(w_i, rho_i)``, ``w_0 = 0``, with ``r`` the
+    remainder bound at the deviation ``(w_i, 0, rho_i)`` (no input deviation: the inputs are
+    the linearization's). :func:`outer_tube` is its fast twin (tested equal).
 
     Parameters
     ----------
@@ -99,8 +101,22 @@ def outer_tube(lin: Linearization, remainder: RemainderBound, disturbance_radius
     numpy.ndarray, shape (N + 1, nx)
         Half-widths ``w_i``: ``|x_i - x^r_i| <= w_i`` for every admissible disturbance.
     """
-    # The recursion of the module docstring, under the linearization inputs themselves (no input
-    # deviation), in the bound's block form (RemainderBound.tube_widths; tested equal to the loop).
+    rho = np.asarray(disturbance_radius, dtype=float)
+    N, nx, nu = lin.A.shape[0], lin.A.shape[1], lin.B_u.shape[2]
+    w = np.zeros((N + 1, nx))
+    for i in range(N):
+        deviation = np.concatenate([w[i], np.zeros(nu), rho[i]])  # |e_i| <= w_i, du = 0, |dd_i| <= rho_i
+        w[i + 1] = np.abs(lin.A[i]) @ w[i] + np.abs(lin.B_d[i]) @ rho[i] + remainder.bound(deviation)
+    return w
+
+
+def outer_tube(lin: Linearization, remainder: RemainderBound, disturbance_radius) -> np.ndarray:
+    """Half-widths of the outer tube (20) along a linearization: :func:`outer_tube_recursion`, fast.
+
+    The same recursion in the bound's block form (:meth:`RemainderBound.tube_widths`: every term
+    linear in ``w`` or free of it formed for all stages at once); tested equal to the loop.
+    Parameters and returns as for :func:`outer_tube_recursion`.
+    """
     return remainder.tube_widths(lin.A, lin.B_d, disturbance_radius)
 
 
@@ -117,11 +133,11 @@ class TubeRobustNMPC(ContractiveNMPC):
     remainder : RemainderBound, optional
         Bound of ``R_1``; by default sampled over the model's envelope.
     **kwargs
-        ``horizon``, ``terminal``, ``solver``, ``solver_options``.
+        ``horizon``, ``terminal``, ``solver``, ``solver_options``, ... (:class:`PlainNMPC`).
     """
 
     name = "tube"
-    compile_memory_quadratic = 0.37  # 1069 MiB at N = 50, 3694 MiB at N = 100 (plain.COMPILE_MEMORY_SHARE)
+    compile_memory_quadratic = 0.37  # fit of the measured compile peaks (docs/design.md, "Facts measured")
 
     def __init__(self, model: DiscreteModel, Q, R, *, wind_bound: float = 1.0,
                  remainder: RemainderBound | None = None, **kwargs):
@@ -132,17 +148,19 @@ class TubeRobustNMPC(ContractiveNMPC):
             raise InvalidInputError(f"remainder: expected a RemainderBound (or None for the envelope's), "
                                     f"got {type(remainder).__name__}")
         self.remainder = envelope_remainder_bound(model, self.wind_bound) if remainder is None else remainder
-        self._tube_cache: tuple[Linearization, np.ndarray] | None = None
+        self._tube_cache: tuple[Linearization, np.ndarray, np.ndarray] | None = None
         super().__init__(model, Q, R, **kwargs)
 
-    def _extra_constraints(self) -> dict[str, list[cp.Constraint]]:
-        constraints = super()._extra_constraints()
+    # ------------------------------------------------------------------ (21)
+    def constraint_groups(self) -> dict[str, list[cp.Constraint]]:
+        """(14), (15) and (21): ``J^Delta(k) <= J0^Delta(k)`` as the cone ``|v| <= sqrt(J0^Delta)``."""
+        groups = super().constraint_groups()
         N = self.horizon
         # |L_Q w_i| for the stages and |L_P w_N| for the terminal state.
         self.tube_weight = cp.Parameter(N + 1, nonneg=True, name="tube_weight", value=np.zeros(N + 1))
         self.sqrt_J0_delta = cp.Parameter(nonneg=True, name="sqrt_J0_delta", value=0.0)
         # |L_Q (x^_i - x_ref,i)| + |L_Q w_i| for every stage at once: one vector expression
-        # keeps the DPP compilation linear in N (N separate terms took 60 s and 16 GB at N = 50).
+        # keeps the DPP compilation linear in N (N separate terms do not: docs/design.md, "Facts measured").
         stages = cp.norm((self.dx[:N] + self.e_x) @ self._L_Q.T, 2, axis=1) + self.tube_weight[:N]
         terminal = cp.norm(self.L_P @ self.dx[N] + self.L_P_e_N) + self.tube_weight[N]
         # |L_R (u - u_ref)| in one entry: every entry of v is then a non-negative convex expression,
@@ -151,48 +169,50 @@ class TubeRobustNMPC(ContractiveNMPC):
         self.worst_case_residual = cp.hstack([stages, cp.reshape(inputs, (1,), order="C"),
                                               cp.reshape(terminal, (1,), order="C")])
         self.J_delta = cp.sum_squares(self.worst_case_residual)  # J^Delta of the module docstring, for reading
-        # (21) J^Delta(k) <= J0^Delta(k), as |v| <= sqrt(J0^Delta(k)).
-        constraints["(21)"] = [cp.norm(self.worst_case_residual) <= self.sqrt_J0_delta]
-        return constraints
+        groups["(21)"] = self.cone("(21)", self.worst_case_residual, self.sqrt_J0_delta,
+                                   value=self.worst_case_residual_value)
+        return groups
 
-    def _bound_roots(self) -> dict[str, cp.Parameter]:
-        return {**super()._bound_roots(), "(21)": self.sqrt_J0_delta}
+    def worst_case_residual_value(self) -> np.ndarray:
+        """The numpy twin of ``worst_case_residual`` (``v`` of (21)) at the Variables' current values."""
+        return self._worst_case_residual(self.x_lin.value + self.dx.value - self.x_ref.value,
+                                         self.u_lin.value + self.du.value - self.u_ref.value, self.tube_weight.value)
 
-    def _bound_norms(self) -> dict:
-        return {**super()._bound_norms(), "(21)": lambda: float(np.linalg.norm(self._worst_case_residual_value()))}
-
-    def _worst_case_residual_value(self) -> np.ndarray:
-        """``v`` of (21) at the Variables' current values, in numpy (see the module docstring)."""
-        N = self.horizon
-        dx, du, c = self.dx.value, self.du.value, self.tube_weight.value
-        stages = np.sqrt(np.sum(((dx[:N] + self.e_x.value) @ self._L_Q.T) ** 2, axis=1)) + c[:N]
-        inputs = np.linalg.norm((du + self.e_u.value) @ self._L_R.T)
-        terminal = np.linalg.norm(self.L_P.value @ dx[N] + self.L_P_e_N.value) + c[N]
+    def _worst_case_residual(self, ex: np.ndarray, eu: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """``v`` of (21) for the deviations ``ex = x - x_ref`` (N + 1, nx), ``eu = u - u_ref`` and tube weights."""
+        stages = np.linalg.norm(ex[:-1] @ self._L_Q.T, axis=1) + weights[:-1]
+        inputs = np.linalg.norm(eu @ self._L_R.T)
+        terminal = np.linalg.norm(self._L_P @ ex[-1]) + weights[-1]
         return np.concatenate([stages, [inputs, terminal]])
 
-    def _cone_check(self, label: str) -> ConeCheck:
-        if label != "(21)":
-            return super()._cone_check(label)
-        return ConeCheck(label, self.constraints[label],
-                         lambda: np.linalg.norm(self._worst_case_residual_value())
-                         <= float(self.sqrt_J0_delta.value) * (1.0 + SCREEN_RTOL))
+    def worst_case_cost(self, x, u, x_ref, u_ref, width) -> float:
+        """``J^Delta = |v|^2`` of a trajectory ``x``, ``u`` with tube half-widths ``width`` (module docstring)."""
+        v = self._worst_case_residual(x - x_ref, u - u_ref, self._tube_weights(width))
+        return float(v @ v)
 
-    def reset(self) -> None:
-        """Forget the run, the last tube included (see :meth:`PlainNMPC.reset`)."""
-        super().reset()
-        self._tube_cache = None
+    # ------------------------------------------------------------------ one pass
+    def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
+        """``J0`` of (15) and ``J0^Delta`` of (21): the costs of ``du = 0`` around ``lin``."""
+        J0 = super().bounds_at(lin, x_ref, u_ref).J0
+        v = self._worst_case_residual(lin.x - x_ref, lin.u - u_ref, self._tube_and_weights(lin)[1])
+        return PassBounds(J0=J0, J0_delta=float(v @ v))
 
-    def _math(self) -> list[tuple[str, str, str]]:
-        return super()._math() + [
-            ("(21)", r"\mathcal J^\Delta(k) \le \mathcal J^\Delta_0(k),\quad \mathcal J^\Delta = "
-                     r"\sum_{i<N}\big(\|L_Q(x_i - x^{ref}_i)\| + \|L_Q w_i\|\big)^2 + \|L_R(u - u^{ref})\|^2"
-                     r" + \big(\|L_P(x_N - x^{ref}_N)\| + \|L_P w_N\|\big)^2 \iff \|v\|_2 \le "
-                     r"\sqrt{\mathcal J^\Delta_0(k)}",
-             "J^Delta(k) <= J0^Delta(k): the cost (12) of the worst trajectory in the outer tube of half-widths w_i "
-             "(20), bounded stage by stage by the triangle inequality; written as the cone |v| <= sqrt(J0^Delta) "
-             "with J^Delta = |v|^2: the same set, exactly"),
-        ]
+    def set_parameters(self, lin, x_ref, u_ref, bounds: PassBounds) -> None:
+        super().set_parameters(lin, x_ref, u_ref, bounds)
+        assign(self.tube_weight, self._tube_and_weights(lin)[1])
+        assign(self.sqrt_J0_delta, np.sqrt(bounds.J0_delta))
 
+    def pass_fields(self, lin: Linearization) -> dict:
+        v = self.worst_case_residual_value()  # J^Delta = |v|^2 at the solution (the quantity (21) bounds)
+        return {**super().pass_fields(lin), "J_delta": float(np.sum(v**2))}
+
+    def step_fields(self, u, lin, x, d, outcome) -> dict:
+        # The applied sequence's own prediction (decision 9); at a fallback u = u^0 it is ``lin`` itself.
+        applied = lin if u is lin.u else self.linearize(x, u, d)
+        lower, upper = self._tube_around(applied)
+        return {**super().step_fields(u, lin, x, d, outcome), "tube_lower": lower, "tube_upper": upper}
+
+    # ------------------------------------------------------------------ the tube
     def tube(self, lin: Linearization) -> np.ndarray:
         """Half-widths (N + 1, nx) of the outer tube along ``lin`` (cached for the last one)."""
         return self._tube_and_weights(lin)[0]
@@ -209,34 +229,6 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     def _tube_weights(self, width: np.ndarray) -> np.ndarray:
         return np.append(np.linalg.norm(width[:-1] @ self._L_Q.T, axis=1), np.linalg.norm(self._L_P @ width[-1]))
-
-    def worst_case_cost(self, x, u, x_ref, u_ref, width) -> float:
-        """``J^Delta`` of a trajectory ``x``, ``u`` with tube half-widths ``width`` (module docstring)."""
-        return self._worst_case_cost(x, u, x_ref, u_ref, self._tube_weights(width))
-
-    def _worst_case_cost(self, x, u, x_ref, u_ref, c) -> float:
-        stage = np.linalg.norm((x[:-1] - x_ref[:-1]) @ self._L_Q.T, axis=1) + c[:-1]
-        terminal = np.linalg.norm(self._L_P @ (x[-1] - x_ref[-1])) + c[-1]
-        return float(np.sum(stage**2) + np.sum(((u - u_ref) @ self._L_R.T) ** 2) + terminal**2)
-
-    def _instant_bounds(self, lin, x_ref, u_ref) -> dict:
-        bounds = super()._instant_bounds(lin, x_ref, u_ref)
-        bounds["J0_delta"] = self._worst_case_cost(lin.x, lin.u, x_ref, u_ref, self._tube_and_weights(lin)[1])
-        return bounds
-
-    def _prepare(self, lin, x_ref, u_ref, bounds) -> dict:
-        extra = super()._prepare(lin, x_ref, u_ref, bounds)
-        width, weights = self._tube_and_weights(lin)
-        assign(self.tube_weight, weights)
-        assign(self.sqrt_J0_delta, np.sqrt(bounds["J0_delta"]))
-        extra["width"] = width
-        return extra
-
-    def _solve_linearized(self, lin, x_ref, u_ref, bounds):
-        status, out = super()._solve_linearized(lin, x_ref, u_ref, bounds)
-        if "x" in out:  # J^Delta = |v|^2 at the solution (the quantity (21) bounds)
-            out["J_delta"] = float(np.sum(self._worst_case_residual_value() ** 2))
-        return status, out
 
     def applied_tube(self, x, u, d) -> tuple[np.ndarray, np.ndarray]:
         """The outer tube (20) of the states under an input sequence, for every admissible wind.
@@ -262,8 +254,18 @@ class TubeRobustNMPC(ContractiveNMPC):
         width = self.tube(lin)
         return lin.x - width, lin.x + width
 
-    def _finish(self, out, lin, x, d) -> dict:
-        # The applied sequence's own prediction; at a fallback u = u^0 it is ``lin`` itself.
-        applied = lin if out["u"] is lin.u else self._linearize(x, out["u"], d)
-        lower, upper = self._tube_around(applied)
-        return {**super()._finish(out, lin, x, d), "tube_lower": lower, "tube_upper": upper}
+    def reset(self) -> None:
+        """Forget the run, the last tube included (see :meth:`PlainNMPC.reset`)."""
+        super().reset()
+        self._tube_cache = None
+
+    def equations(self) -> list[tuple[str, str, str]]:
+        return super().equations() + [
+            ("(21)", r"\mathcal J^\Delta(k) \le \mathcal J^\Delta_0(k),\quad \mathcal J^\Delta = "
+                     r"\sum_{i<N}\big(\|L_Q(x_i - x^{ref}_i)\| + \|L_Q w_i\|\big)^2 + \|L_R(u - u^{ref})\|^2"
+                     r" + \big(\|L_P(x_N - x^{ref}_N)\| + \|L_P w_N\|\big)^2 \iff \|v\|_2 \le "
+                     r"\sqrt{\mathcal J^\Delta_0(k)}",
+             "J^Delta(k) <= J0^Delta(k): the cost (12) of the worst trajectory in the outer tube of half-widths w_i "
+             "(20), bounded stage by stage by the triangle inequality; written as the cone |v| <= sqrt(J0^Delta) "
+             "with J^Delta = |v|^2: the same set, exactly"),
+        ]

@@ -101,8 +101,9 @@ from typing import NamedTuple
 import cvxpy as cp
 import numpy as np
 
+from ..algorithms.base import assign
 from ..algorithms.iterated import iterate
-from ..algorithms.plain import PlainNMPC, assign
+from ..algorithms.plain import PlainNMPC
 from ..algorithms.result import SolveResult
 from ..discretization import DiscreteModel
 from ..errors import InvalidInputError
@@ -280,8 +281,8 @@ class CannonTubeNMPC(PlainNMPC):
             self._gain_cache[key] = -np.linalg.solve(self.R + B.T @ P @ B, B.T @ P @ A)
         return self._gain_cache[key]
 
-    def _extra_constraints(self) -> dict[str, list[cp.Constraint]]:
-        constraints = super()._extra_constraints()
+    def constraint_groups(self) -> dict[str, list[cp.Constraint]]:
+        constraints = super().constraint_groups()
         N, nx, nu = self.horizon, self.model.nx, self.model.nu
         nv = nx + nu
         M = self.remainder.M  # (nx, nz, nz)
@@ -328,13 +329,13 @@ class CannonTubeNMPC(PlainNMPC):
             constraints["envelope (tube)"] = envelope
         return constraints
 
-    def _objective_terms(self) -> list:
+    def objective(self) -> cp.Expression:
         # The tube-size term (the nominal J stays self.J): selects the tightest tube.
-        return [*super()._objective_terms(), self.tube_weight_value * cp.sum(self.alpha)]
+        return super().objective() + self.tube_weight_value * cp.sum(self.alpha)
 
     # ------------------------------------------------------------------ per step
-    def _prepare(self, lin, x_ref, u_ref, bounds) -> dict:
-        extra = super()._prepare(lin, x_ref, u_ref, bounds)
+    def set_parameters(self, lin, x_ref, u_ref, bounds) -> None:
+        super().set_parameters(lin, x_ref, u_ref, bounds)
         N, nx = self.horizon, self.model.nx
         nv = nx + self.model.nu
         K = self.K = self._gain(lin.x[-1])
@@ -349,20 +350,19 @@ class CannonTubeNMPC(PlainNMPC):
         cross = 0.5 * (np.einsum("jad,id->ija", Mvd, rho) + np.einsum("jda,id->ija", Mdv, rho))
         assign(self.cross, cross.reshape(N * nx, nv))
         assign(self.r_dd, 0.5 * np.einsum("jab,ia,ib->ij", Mdd, rho, rho))
-        return extra
 
-    def _solve_linearized(self, lin, x_ref, u_ref, bounds):
-        status, out = super()._solve_linearized(lin, x_ref, u_ref, bounds)
-        if "x" in out:
-            alpha = self.alpha.value
-            out.update(J=float(self.J.value), tube_lower=lin.x - alpha, tube_upper=lin.x + alpha,
-                       feedback_law=FeedbackLaw(lin.x.copy(), lin.u.copy(), self.K.copy(), self.dc.value.copy()))
-        return status, out
+    def cost_value(self) -> float:
+        return float(self.J.value)  # the nominal cost (12), without the tube-size term of the objective
 
-    def _finish(self, out, lin, x, d) -> dict:
+    def pass_fields(self, lin) -> dict:
+        alpha = self.alpha.value
+        return {**super().pass_fields(lin), "tube_lower": lin.x - alpha, "tube_upper": lin.x + alpha,
+                "feedback_law": FeedbackLaw(lin.x.copy(), lin.u.copy(), self.K.copy(), self.dc.value.copy())}
+
+    def step_fields(self, u, lin, x, d, outcome) -> dict:
         # The accepted pass's law (iterated.iterate hands the accepted outcome here); none at a fallback.
-        self.feedback_law = out.get("feedback_law")
-        return super()._finish(out, lin, x, d)
+        self.feedback_law = None if outcome is None else outcome.fields.get("feedback_law")
+        return super().step_fields(u, lin, x, d, outcome)
 
     def solve(self, x, x_ref, u_ref, d) -> SolveResult:
         """One instant: the sequence of convex programs (item 5 of the module docstring).

@@ -43,8 +43,8 @@ class CvxpySolve:
             for var in self.problem.variables():
                 var.save_value(None)
             return SolveOutcome(f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0][:200], float("nan"),
-                                self.path, time.perf_counter() - start)
+                                self.path, time.perf_counter() - start, solver=self.solver)
         stats = self.problem.solver_stats
         value = self.problem.value
         return SolveOutcome(str(self.problem.status), float("nan") if value is None else float(value), self.path,
-                            time.perf_counter() - start, int(getattr(stats, "num_iters", 0) or 0))
+                            time.perf_counter() - start, int(getattr(stats, "num_iters", 0) or 0), self.solver)

@@ -51,10 +51,10 @@ class DirectSolve:
             self.compiled.clear()
             self.adapter.reset()
             return SolveOutcome(f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0][:200], float("nan"),
-                                self.path)
+                                self.path, solver=self.solver)
         self.last = raw
         if raw.x is None:
             self.compiled.clear()
         else:
             self.compiled.write(raw.x, raw.z)
-        return SolveOutcome(raw.status, raw.value, self.path, raw.solver_time, raw.iterations)
+        return SolveOutcome(raw.status, raw.value, self.path, raw.solver_time, raw.iterations, self.solver)

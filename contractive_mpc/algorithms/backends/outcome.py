@@ -23,6 +23,9 @@ class SolveOutcome:
         Wall time spent inside the solver calls (data update and solve), in seconds.
     iterations : int
         Solver iterations, summed over the calls of this solve.
+    solver : str
+        The solver that settled it (cvxpy name): the QP solver on the ``"qp"`` path of a
+        screened problem, the cone solver on ``"socp"``.
     """
 
     status: str
@@ -30,3 +33,4 @@ class SolveOutcome:
     path: str
     solver_time: float = 0.0
     iterations: int = 0
+    solver: str = ""

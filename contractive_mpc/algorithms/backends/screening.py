@@ -98,4 +98,4 @@ class Screened:
             return first
         whole = self.full.solve()
         return SolveOutcome(whole.status, whole.value, "socp", first.solver_time + whole.solver_time,
-                            first.iterations + whole.iterations)
+                            first.iterations + whole.iterations, whole.solver)
