@@ -10,6 +10,9 @@ Commands
 ``compare ...``
     Algorithms side by side on identical wind realisations (Sec. 5.3); see
     :mod:`contractive_mpc.compare_cli`.
+``codegen [--horizons N ...] [--info]``
+    Compile the quadcopter's rollout Jacobians ahead of time into the cache of
+    :mod:`contractive_mpc.codegen`, or show the cache.
 ``grade SUBMISSION --assignment NAME --out results.json`` and ``grade-all DIR``
     The homework autograder; see :mod:`contractive_mpc.grader`.
 
@@ -106,6 +109,47 @@ def _add_compare(sub) -> None:
     add_parser(sub)
 
 
+def _add_codegen(sub) -> None:
+    p = sub.add_parser("codegen", help="compile the rollout Jacobians ahead of time, or show the cache",
+                       description="Compile the quadcopter's rollout Jacobians ahead of time, or show the cache.")
+    p.add_argument("--horizons", type=int, nargs="+", default=[3], metavar="N", help="horizons to compile (default: 3)")
+    p.add_argument("--info", action="store_true", help="print the cache folder and its libraries, compile nothing")
+    p.set_defaults(func=_cmd_codegen, parser=p)
+
+
+def _cmd_codegen(args) -> int:
+    from . import codegen
+
+    directory = codegen.cache_dir()
+    if args.info:
+        print(f"cache folder: {directory} ({codegen.CACHE_ENV} chooses another)")
+        print(f"compiler: {' '.join(codegen.compiler() or ['none found'])}; flags: {' '.join(codegen.CFLAGS)}")
+        libraries = sorted(directory.glob("*.so")) if directory.is_dir() else []
+        for lib in libraries:
+            print(f"  {lib.name}  {lib.stat().st_size / 1e3:.0f} kB")
+        print(f"{len(libraries)} librar{'y' if len(libraries) == 1 else 'ies'}")
+        return 0
+    if any(n < 1 for n in args.horizons):
+        args.parser.error("--horizons: expected integers >= 1")
+    from .discretization import DiscreteModel
+    from .models import Quadcopter
+
+    model = DiscreteModel(Quadcopter(), compiled=False)
+    status = 0
+    for n in args.horizons:
+        start = time.perf_counter()
+        try:
+            fn = model.rollout_function(n)
+            codegen.compile_function(fn, n)
+        except (codegen.CompileError, codegen.UnsafeCacheError) as exc:
+            print(f"N = {n}: not compiled: {exc}", file=sys.stderr)
+            status = 1
+            continue
+        print(f"N = {n}: ready in {time.perf_counter() - start:.1f} s, "
+              f"{codegen.library_path(fn, codegen.cache_key(fn, n), directory)}")
+    return status
+
+
 def _add_grade(sub) -> None:
     from .grader.cli import add_parsers
 
@@ -113,7 +157,7 @@ def _add_grade(sub) -> None:
 
 
 #: Sub-command registrars, in the order `--help` lists them.
-_COMMANDS: list[Callable] = [_add_figures, _add_compare, _add_grade]
+_COMMANDS: list[Callable] = [_add_figures, _add_compare, _add_codegen, _add_grade]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -75,14 +75,13 @@ INFO level, silent by default.
 
 Ahead of time
 -------------
-``python -m contractive_mpc.codegen --horizons 3 10`` compiles the quadcopter's rollout
+``python -m contractive_mpc codegen --horizons 3 10`` compiles the quadcopter's rollout
 Jacobians for those horizons into the cache (what a course would run once when it sets up
 its image), ``--info`` prints the cache folder and what it holds.
 """
 
 from __future__ import annotations
 
-import argparse
 import atexit
 import hashlib
 import logging
@@ -692,46 +691,13 @@ def notice(reason: str, message: str, stacklevel: int = 3) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# Command line: python -m contractive_mpc.codegen
+# The former command line: python -m contractive_mpc.codegen (now python -m contractive_mpc codegen)
 # ---------------------------------------------------------------------------------------------
 
-
-def main(argv: list[str] | None = None) -> int:
-    """Compile the quadcopter's rollout Jacobians ahead of time, or show the cache."""
-    parser = argparse.ArgumentParser(prog="python -m contractive_mpc.codegen", description=main.__doc__)
-    parser.add_argument("--horizons", type=int, nargs="+", default=[3], metavar="N",
-                        help="horizons to compile (default: 3)")
-    parser.add_argument("--info", action="store_true", help="print the cache folder and its libraries, compile nothing")
-    args = parser.parse_args(argv)
-    directory = cache_dir()
-    if args.info:
-        print(f"cache folder: {directory} ({CACHE_ENV} chooses another)")
-        print(f"compiler: {' '.join(compiler() or ['none found'])}; flags: {' '.join(CFLAGS)}")
-        libraries = sorted(directory.glob("*.so")) if directory.is_dir() else []
-        for lib in libraries:
-            print(f"  {lib.name}  {lib.stat().st_size / 1e3:.0f} kB")
-        print(f"{len(libraries)} librar{'y' if len(libraries) == 1 else 'ies'}")
-        return 0
-    if any(n < 1 for n in args.horizons):
-        parser.error("--horizons: expected integers >= 1")
-    from .discretization import DiscreteModel
-    from .models import Quadcopter
-
-    model = DiscreteModel(Quadcopter(), compiled=False)
-    status = 0
-    for n in args.horizons:
-        start = time.perf_counter()
-        try:
-            fn = model._mapped("rollout_jac", n)
-            compile_function(fn, n)
-        except (CompileError, UnsafeCacheError) as exc:
-            print(f"N = {n}: not compiled: {exc}", file=sys.stderr)
-            status = 1
-            continue
-        print(f"N = {n}: ready in {time.perf_counter() - start:.1f} s, "
-              f"{library_path(fn, cache_key(fn, n), directory)}")
-    return status
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    import runpy
+
+    warnings.warn("python -m contractive_mpc.codegen is now python -m contractive_mpc codegen", DeprecationWarning,
+                  stacklevel=1)
+    sys.argv = ["python -m contractive_mpc", "codegen", *sys.argv[1:]]
+    runpy.run_module("contractive_mpc", run_name="__main__", alter_sys=True)

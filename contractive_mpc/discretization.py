@@ -267,6 +267,25 @@ class DiscreteModel:
         # Column-major vec: row a * nx + j of the result holds d/dz of J[j, a].
         return ca.Function("F_hess", [x, u, d], [ca.jacobian(ca.vec(jac), z)])
 
+    def rollout_function(self, n: int) -> ca.Function:
+        """The CasADi function of the rollout Jacobians at horizon ``n``, the one the compiled code is built from.
+
+        One call simulates the horizon from ``x_0`` and returns every Jacobian (11) along it
+        (CasADi's ``mapaccum``); :meth:`rollout_jacobians` evaluates it, as compiled C when
+        :meth:`compile_rollouts` (or ``compiled=``) has built it. For the cache key and the
+        library path of :mod:`contractive_mpc.codegen`.
+
+        Parameters
+        ----------
+        n : int
+            Horizon N.
+
+        Returns
+        -------
+        casadi.Function
+        """
+        return self._mapped("rollout_jac", positive_int("n", n))
+
     def _mapped(self, kind: str, n: int) -> ca.Function:
         key = (kind, n)
         if key not in self._maps:
@@ -428,7 +447,7 @@ class DiscreteModel:
     def _rollout_call(self, n: int) -> _StackedCall:
         """The evaluator of the rollout Jacobians at horizon ``n`` (module docstring: which one)."""
         # Imported here, off the per-step path: `import contractive_mpc` does not load the compiler
-        # machinery, and `python -m contractive_mpc.codegen` runs without a second copy of the module.
+        # machinery, and `python -m contractive_mpc codegen` loads it only when it compiles.
         from . import codegen
 
         key = ("rollout", n)

@@ -65,7 +65,7 @@ _ARRAY_FIELDS = (
 )  # fmt: skip
 _OPTIONAL_ARRAY_FIELDS = ("tube_lower", "tube_upper")
 # String fields a log of an older version may lack; read back as "" when missing.
-_OPTIONAL_STR_FIELDS = ("solve_path",)
+_OPTIONAL_STR_FIELDS = ("solve_path", "solved_by")
 _STR_META = ("controller", "scenario", "error", "wind_estimate")
 
 
@@ -104,6 +104,9 @@ class SimulationResult:
         How each step was solved (``SolveResult.path``): ``"qp"`` when the problem without its
         cone constraints settled every solve of the step, ``"socp"`` when the cone solver was
         needed; ``""`` for a controller that does not say (the IPOPT baseline).
+    solved_by : numpy.ndarray of str, shape (K,)
+        The solver that settled each step (``SolveResult.solver``, e.g. ``"DAQP"`` on the QP
+        path, ``"CLARABEL"`` on the cone path); ``""`` for a controller that does not say.
     controller : str
         Name of the controller.
     horizon : int
@@ -149,10 +152,14 @@ class SimulationResult:
     tube_lower: np.ndarray | None = None
     tube_upper: np.ndarray | None = None
     solve_path: np.ndarray | None = None
+    solved_by: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.solve_path is None:  # a log without it (an older file, a hand-made result): nothing is known
+        # A log without them (an older file, a hand-made result): nothing is known.
+        if self.solve_path is None:
             self.solve_path = np.full(self.t.shape[0], "", dtype=str)
+        if self.solved_by is None:
+            self.solved_by = np.full(self.t.shape[0], "", dtype=str)
 
     # ------------------------------------------------------------------ derived values
     @property
@@ -230,8 +237,9 @@ class SimulationResult:
             constraint whose label contains ``"(15)"`` (contraction) or ``"(21)"``
             (worst-case contraction) was active; ``active[<label>]``, the same for every label
             that was active (:attr:`active_counts`); ``qp_share``, the share of steps settled by the QP-first
-            screening (NaN when the controller does not say); ``lost``, 1 when the flight was lost and 0
-            otherwise (:attr:`lost_step` says when). Statistics of an empty log are NaN.
+            screening (NaN when the controller does not say); ``solved_by[<SOLVER>]``, the number of steps
+            each solver settled (:attr:`solved_by`; a swap of solvers shows here); ``lost``, 1 when the flight
+            was lost and 0 otherwise (:attr:`lost_step` says when). Statistics of an empty log are NaN.
         """
         K = self.n_steps
         err = self.position_error
@@ -252,6 +260,7 @@ class SimulationResult:
             "active_21_count": int(sum("(21)" in a for a in self.active)),
             **{f"active[{label}]": n for label, n in self.active_counts.items()},
             "qp_share": stat(np.mean, self.solve_path == "qp") if np.any(self.solve_path != "") else float("nan"),
+            **{f"solved_by[{name}]": n for name, n in sorted(Counter(s for s in self.solved_by if s).items())},
             "lost": int(self.lost),
         }
 
@@ -392,6 +401,7 @@ class _Log:
         self.solve_time = np.full(K, np.nan)
         self.active: list[str] = []
         self.solve_path: list[str] = []
+        self.solved_by: list[str] = []
         self.tube_lower: np.ndarray | None = None
         self.tube_upper: np.ndarray | None = None
         self.done = 0  # completed steps
@@ -428,6 +438,7 @@ class _Log:
             solve_time=self.solve_time[:n].copy(),
             active=np.array(self.active[:n], dtype=str),
             solve_path=np.array(self.solve_path[:n], dtype=str),
+            solved_by=np.array(self.solved_by[:n], dtype=str),
             **tubes,
             **meta,
         )
@@ -591,6 +602,7 @@ def simulate(
             log.solve_time[k] = float(res.solve_time)
             log.active.append(",".join(str(a) for a in getattr(res, "active", ())))
             log.solve_path.append(str(getattr(res, "path", "")))
+            log.solved_by.append(str(getattr(res, "solver", "")))
             log.store_tube(k, getattr(res, "tube_lower", None), getattr(res, "tube_upper", None))
             log.done = k + 1
         k = K
@@ -598,7 +610,7 @@ def simulate(
             raise InvalidInputError(f"plant state at t = {K * Ts:g} s contains NaN or inf (the closed loop blew up)")
     except Exception as exc:
         # Drop the half-written step: lists may hold one entry more than log.done.
-        del log.status[log.done :], log.active[log.done :], log.solve_path[log.done :]
+        del log.status[log.done :], log.active[log.done :], log.solve_path[log.done :], log.solved_by[log.done :]
         partial = log.result(error=f"Step{k}: {type(exc).__name__}: {exc}", **meta)
         if raise_errors:
             try:

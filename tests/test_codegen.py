@@ -112,7 +112,7 @@ def test_the_buffer_evaluation_equals_the_function_call_path(quad_models):
     x0 = np.zeros(12)
     x0[9:] = [0.4, -0.3, 0.2]
     u, d = q.hover_speed * np.ones((N, 4)) * [1.0, 1.1, 0.9, 1.05], np.full((N, 3), 0.3)
-    X, A, Bu, Bd = (m.full() for m in vm._mapped("rollout_jac", N)(x0, u.T, d.T))
+    X, A, Bu, Bd = (m.full() for m in vm.rollout_function(N)(x0, u.T, d.T))
     ref = (np.vstack([x0, X.T]), *(M.reshape(12, N, c).transpose(1, 0, 2) for M, c in ((A, 12), (Bu, 4), (Bd, 3))))
     _assert_same(vm.rollout_jacobians(x0, u, d), ref, exact=True)
 
@@ -170,11 +170,11 @@ def test_the_cache_key_follows_content_horizon_and_flags():
     """Same content, same key; another sampling period (other content), horizon or flags, another key."""
     a, b = DiscreteModel(Pendulum(), compiled=False), DiscreteModel(Pendulum(), compiled=False)
     c = DiscreteModel(Pendulum(), Ts=0.05, compiled=False)
-    key = codegen.cache_key(a._mapped("rollout_jac", 3), 3)
-    assert key == codegen.cache_key(b._mapped("rollout_jac", 3), 3)
-    assert key != codegen.cache_key(c._mapped("rollout_jac", 3), 3)
-    assert key != codegen.cache_key(a._mapped("rollout_jac", 4), 4)
-    assert key != codegen.cache_key(a._mapped("rollout_jac", 3), 3, flags=("-O3", *codegen.CFLAGS[1:]))
+    key = codegen.cache_key(a.rollout_function(3), 3)
+    assert key == codegen.cache_key(b.rollout_function(3), 3)
+    assert key != codegen.cache_key(c.rollout_function(3), 3)
+    assert key != codegen.cache_key(a.rollout_function(4), 4)
+    assert key != codegen.cache_key(a.rollout_function(3), 3, flags=("-O3", *codegen.CFLAGS[1:]))
 
 
 def test_the_cache_folder_is_chosen_by_environment(monkeypatch, tmp_path):
@@ -293,12 +293,12 @@ def test_a_library_of_another_function_under_the_key_is_refused_and_removed(cach
     other.compile_rollouts(2)
     (built,) = cache.glob("*.so")
     dm = DiscreteModel(Pendulum(), compiled=True)
-    target = codegen.library_path(dm._mapped("rollout_jac", 3), codegen.cache_key(dm._mapped("rollout_jac", 3), 3),
+    target = codegen.library_path(dm.rollout_function(3), codegen.cache_key(dm.rollout_function(3), 3),
                                   cache)
     shutil.copy(built, target)
     os.chmod(target, 0o700)
     with pytest.raises(codegen.CompileError, match="signature differs") as info:
-        codegen.load_cached(dm._mapped("rollout_jac", 3), 3)
+        codegen.load_cached(dm.rollout_function(3), 3)
     assert info.value.reason == "library differs"
     assert not target.exists()
 
@@ -308,7 +308,7 @@ def test_a_library_of_another_function_under_the_key_is_refused_and_removed(cach
 
 def _plant(folder, marker, dm, n):
     """A shared library whose constructor writes ``marker`` when it is loaded, at the path of dm's library."""
-    fn = dm._mapped("rollout_jac", n)
+    fn = dm.rollout_function(n)
     path = codegen.library_path(fn, codegen.cache_key(fn, n), folder)
     source = folder.parent / "planted.c"
     source.write_text(textwrap.dedent(f"""
@@ -385,7 +385,7 @@ def test_a_planted_library_in_a_cache_others_could_write_is_never_loaded(cache, 
         assert not marker.exists(), "the planted library was loaded"
         assert dm.rollout_mode(2) in ("vm", "vm, compiling")
         with pytest.raises(codegen.UnsafeCacheError):
-            codegen.load_cached(dm._mapped("rollout_jac", 2), 2)
+            codegen.load_cached(dm.rollout_function(2), 2)
         assert not marker.exists()
         _assert_same(out, DiscreteModel(Pendulum(), compiled=False).rollout_jacobians(*_pendulum_inputs(2)))
     finally:
@@ -408,6 +408,32 @@ def test_check_private_dir_accepts_a_private_folder_under_a_sticky_tmp(tmp_path)
 
 
 def test_the_command_line_shows_the_cache(cache, capsys):
-    assert codegen.main(["--info"]) == 0
+    from contractive_mpc.__main__ import main
+
+    assert main(["codegen", "--info"]) == 0
     out = capsys.readouterr().out
     assert str(cache) in out and "0 libraries" in out
+
+
+def test_the_command_line_compiles_through_the_public_rollout_function(cache, capsys):
+    """`python -m contractive_mpc codegen --horizons 2` compiles the function DiscreteModel.rollout_function(2) names:
+    the library it prints is the one load_cached then finds for that function (or it says why it could not)."""
+    from contractive_mpc.__main__ import main
+
+    status = main(["codegen", "--horizons", "2"])
+    captured = capsys.readouterr()
+    fn = DiscreteModel(Quadcopter(), compiled=False).rollout_function(2)
+    if status == 0:
+        path = codegen.library_path(fn, codegen.cache_key(fn, 2), cache)
+        assert str(path) in captured.out and path.exists()
+        assert codegen.load_cached(fn, 2) is not None
+    else:
+        assert status == 1 and "N = 2: not compiled" in captured.err
+
+
+def test_the_old_module_command_still_runs_and_says_where_it_went(cache):
+    command = [sys.executable, "-W", "always::DeprecationWarning", "-m", "contractive_mpc.codegen", "--info"]
+    proc = subprocess.run(command, env={**os.environ, codegen.CACHE_ENV: str(cache)}, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and str(cache) in proc.stdout
+    assert "python -m contractive_mpc codegen" in proc.stderr

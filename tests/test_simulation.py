@@ -441,3 +441,22 @@ def test_the_log_records_how_each_step_was_solved_and_counts_every_active_label(
     assert counts.get("roll", 0) > 0 and s["active[roll]"] == counts["roll"]
     assert counts.get("(21)", 0) == s["active_21_count"]
     assert sum("roll" in a for a in r.active) == counts["roll"]
+    # Which solver settled each step: DAQP where the QP-first screening did, CLARABEL where a cone needed it.
+    np.testing.assert_array_equal(r.solved_by == "DAQP", r.solve_path == "qp")
+    np.testing.assert_array_equal(r.solved_by == "CLARABEL", r.solve_path == "socp")
+    assert s["solved_by[DAQP]"] + s.get("solved_by[CLARABEL]", 0) == r.n_steps
+    loaded = SimulationResult.load(r.save(Path(tempfile.mkdtemp()) / "solvers"))
+    np.testing.assert_array_equal(loaded.solved_by, r.solved_by)
+
+
+def test_a_named_solver_shows_in_the_summary():
+    """solver="SCS" solves every step itself (no screening unless qp_solver is named), and summary() says so."""
+    import contractive_mpc as cm
+    from contractive_mpc.scenarios import climb_forward_land
+
+    sc = climb_forward_land(0)
+    model = cm.DiscreteModel(cm.Quadcopter())
+    named = cm.simulation.simulate(cm.ContractiveNMPC(model, sc.Q, sc.R, solver="SCS"), sc, n_steps=10).summary()
+    default = cm.simulation.simulate(cm.ContractiveNMPC(model, sc.Q, sc.R), sc, n_steps=10).summary()
+    assert named["solved_by[SCS]"] == 10 and named["qp_share"] == 0
+    assert default["solved_by[DAQP]"] == 10 and "solved_by[SCS]" not in default

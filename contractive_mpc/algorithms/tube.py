@@ -187,15 +187,19 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     def worst_case_cost(self, x, u, x_ref, u_ref, width) -> float:
         """``J^Delta = |v|^2`` of a trajectory ``x``, ``u`` with tube half-widths ``width`` (module docstring)."""
-        v = self._worst_case_residual(x - x_ref, u - u_ref, self._tube_weights(width))
-        return float(v @ v)
+        return self._worst_case_cost(x - x_ref, u - u_ref, self._tube_weights(width))
+
+    def _worst_case_cost(self, ex: np.ndarray, eu: np.ndarray, weights: np.ndarray) -> float:
+        """``|v|^2`` for deviations from the reference, its input entry squared as the sum of squares it is."""
+        v = self._worst_case_residual(ex, eu, weights)
+        return float(np.sum(v[:-2] ** 2) + np.sum((eu @ self._L_R.T) ** 2) + v[-1] ** 2)
 
     # ------------------------------------------------------------------ one pass
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
         """``J0`` of (15) and ``J0^Delta`` of (21): the costs of ``du = 0`` around ``lin``."""
         J0 = super().bounds_at(lin, x_ref, u_ref).J0
-        v = self._worst_case_residual(lin.x - x_ref, lin.u - u_ref, self._tube_and_weights(lin)[1])
-        return PassBounds(J0=J0, J0_delta=float(v @ v))
+        return PassBounds(J0=J0, J0_delta=self._worst_case_cost(lin.x - x_ref, lin.u - u_ref,
+                                                                self._tube_and_weights(lin)[1]))
 
     def set_parameters(self, lin, x_ref, u_ref, bounds: PassBounds) -> None:
         super().set_parameters(lin, x_ref, u_ref, bounds)

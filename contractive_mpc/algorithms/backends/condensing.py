@@ -52,7 +52,7 @@ become two-sided rows. Measured against one dense triangular solve and one spars
 the same partition: ``benchmarks/bench_qp.py``, section 2.
 
 *Duals.* The compiled QP's multipliers are those of cvxpy's QP-solver interfaces (the
-convention of :class:`~contractive_mpc.algorithms.backends.inplace.DaqpInPlace` and
+convention of :class:`~contractive_mpc.algorithms.backends.daqp_solver.DaqpInPlace` and
 ``PiqpInPlace``): stationarity reads
 
     P x + q + A_z' z_z - A_n' z_n + mu = 0,        z_n >= 0,
@@ -77,8 +77,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ...errors import InvalidInputError
+from .adapter import InPlaceSolver, RawSolution
 from .compiled import CompilationError, CompiledProblem
-from .inplace import _DAQP_STATUS, DAQP_RETRY_COLD, DaqpInPlace, InPlaceSolver, RawSolution
+from .daqp_solver import _DAQP_STATUS, DAQP_RETRY_COLD, DaqpInPlace
 
 #: DAQP's infinity (a bound beyond it is no bound).
 _BIG = 1e30
@@ -543,7 +544,7 @@ class DaqpCondensed(InPlaceSolver):
 
     Options are DAQP's settings plus ``condense`` (default True). With ``condense=False``,
     or for a problem the plan refuses (cones, no free variable), the adapter runs
-    :class:`~contractive_mpc.algorithms.backends.inplace.DaqpInPlace` (the whole QP, DAQP's
+    :class:`~contractive_mpc.algorithms.backends.daqp_solver.DaqpInPlace` (the whole QP, DAQP's
     own equality reduction) instead; :attr:`condensed` says which and :attr:`reason` why not.
 
     The condensed QP handed to DAQP is ``min 1/2 y'Hy + f'y`` subject to, in DAQP's order:
