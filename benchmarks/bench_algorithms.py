@@ -310,7 +310,7 @@ def rebuild_step(ctrl, x, u0, x_ref, u_ref, d, contractive: bool):
     """Problem (14) (or (17)) built afresh with numeric constants, no Parameters; returns (status, u)."""
     import cvxpy as cp
 
-    from contractive_mpc.algorithms.plain import weight_factor
+    from contractive_mpc.cost import weight_factor
     from contractive_mpc.linearization import linearize_rollout
 
     N, nx, nu = ctrl.horizon, ctrl.model.nx, ctrl.model.nu

@@ -9,7 +9,7 @@ The iterated controller (Algorithm 2 around problem (22), the package's defaults
 Jacobians compiled beforehand, BLAS pinned to one thread) flies Sec. 5.1 (``climb_forward_land(0)``, 350
 steps after a 20-step warm-up and ``reset()``). Methods of the package are wrapped with a CPU-time counter
 (``time.process_time``); a wrapped method called inside another is counted in both, so the rows overlap
-(``solve_linearized`` holds ``screened``, which holds the QP and Clarabel). Printed: CPU per step, calls per
+(``solve_pass`` holds ``screened``, which holds the QP and Clarabel). Printed: CPU per step, calls per
 step and CPU per call of each part, and the step's total. The wrappers themselves cost about 1 µs a call.
 The script asserts nothing.
 """
@@ -27,23 +27,23 @@ from _report import table
 def parts():
     """``(label, class, method name)`` of the wrapped parts, outermost first."""
     from contractive_mpc import IteratedRobustNMPC
-    from contractive_mpc.algorithms import plain, tube
+    from contractive_mpc.algorithms import base, plain, tube
     from contractive_mpc.algorithms.backends import compiled, condensing, inplace, screening
 
     return [
         ("step (IteratedRobustNMPC.solve)", IteratedRobustNMPC, "solve"),
-        ("pass: solve_linearized", plain.PlainNMPC, "_solve_linearized"),
+        ("pass: solve_pass", base.ConvexController, "solve_pass"),
         ("  screened solve (QP, checks, cone program)", screening.Screened, "solve"),
         ("    Clarabel, cone program (read, form, solve)", inplace.ClarabelInPlace, "solve"),
         ("    DAQP, condensed QP (read, form, condense, solve, recover)", condensing.DaqpCondensed, "solve"),
         ("      read_parameters", compiled.CompiledProblem, "read_parameters"),
         ("      form_values", compiled.CompiledProblem, "form_values"),
         ("      write (solution to the Variables)", compiled.CompiledProblem, "write"),
-        ("  prepare (Parameters of one pass)", plain.PlainNMPC, "_prepare"),
-        ("linearize (rollout Jacobians)", plain.PlainNMPC, "_linearize"),
-        ("bounds J0, J0^Delta", plain.PlainNMPC, "_instant_bounds"),
-        ("result (SolveResult, active sets)", plain.PlainNMPC, "_result"),
-        ("  finish (the applied tube, decision 9)", tube.TubeRobustNMPC, "_finish"),
+        ("  set_parameters (Parameters of one pass)", plain.PlainNMPC, "set_parameters"),
+        ("linearize (rollout Jacobians)", base.ConvexController, "linearize"),
+        ("bounds J0, J0^Delta", plain.PlainNMPC, "bounds_at"),
+        ("conclude (SolveResult)", base.ConvexController, "conclude"),
+        ("  step_fields (the applied tube, decision 9)", tube.TubeRobustNMPC, "step_fields"),
     ]
 
 

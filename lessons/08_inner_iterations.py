@@ -171,6 +171,50 @@ else:
 # </details>
 
 # %% [markdown]
+# ## The loop of homework 4 and the package's
+#
+# Homework 4 (`contractive_mpc/grader/handouts/algorithm2_loop.py`) asks for Algorithm 2 as a loop
+# `iterate(solve, u0, eps, max_iterations)` over a callable `solve(u) -> u*` that does Steps 2-5 (linearize
+# along `u`, solve once, return `u + du*`, or `None` when the solve failed). The package's `cm.iterate` is the
+# same loop, with `solve` spelled out in the public pass methods of every problem class
+# (`contractive_mpc/algorithms/base.py`): `linearize(x, u, d)` (Steps 2-3), `bounds_at(lin, x_ref, u_ref)` (the
+# bounds of (15) and (21) around it), and `solve_pass(lin, x_ref, u_ref, bounds)` (Steps 4-5), which returns a
+# `PassOutcome` whose `accepted` flag is the handout's `None` test. Here is the package's loop itself, as it
+# stands in `contractive_mpc/algorithms/iterated.py`:
+
+# %%
+import inspect
+
+from contractive_mpc.algorithms import iterated
+
+source = inspect.getsource(iterated.iterate)
+print(source[source.index("        for q in range(max_iterations):"):source.index("        result = controller.conclude(")])
+
+
+# %% [markdown]
+# The handout's `solve` from those methods, for state (a), is three lines; one call of it is the first pass
+# of the package's loop, so a homework `iterate` handed this `solve` flies the package's problem (22).
+
+# %%
+def pass_solver(ctrl, x, x_ref, u_ref, d):
+    """The handout's ``solve(u) -> u*``: Steps 2-5 around ``u`` with the controller's public pass methods."""
+    def solve(u):
+        lin = ctrl.linearize(x, u, d)                              # Steps 2-3
+        outcome = ctrl.solve_pass(lin, x_ref, u_ref, ctrl.bounds_at(lin, x_ref, u_ref))   # Steps 4-5
+        return outcome.u if outcome.accepted else None
+    return solve
+
+
+x_a, x_ref_a, u_ref_a, d_a, _ = cases["(a) displaced"]
+robust.reset()
+u0_a = robust.warm_start(u_ref_a)
+u_star = pass_solver(robust, x_a, x_ref_a, u_ref_a, d_a)(u0_a)
+robust.reset()
+one_pass = cm.iterate(robust, x_a, x_ref_a, u_ref_a, d_a, max_iterations=1)
+print(f"solve(u^0) equals the first pass of cm.iterate: max |difference| = {np.max(np.abs(u_star - one_pass.u)):.1e} rad/s")
+assert np.allclose(u_star, one_pass.u, rtol=0, atol=1e-9)
+
+# %% [markdown]
 # ## Reading the plots
 #
 # Where the two curves coincide (one hides the other), no contractive constraint is active and (22)

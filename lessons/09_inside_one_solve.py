@@ -277,6 +277,34 @@ print(f"largest difference of the applied inputs between the two runs: {deviatio
 # At the third, with steps of a fraction of a rad/s, (21) binds at a share of the instants (lesson 6) and
 # the cone solver takes over. Both runs fly the same closed loop, to the solvers' tolerances; the screened
 # one saves the cone solves it does not need.
+
+# %% [markdown]
+# ### A solver you name is the one that solves
+#
+# The screening is what `solver="auto"` does. A solver you *name* solves every problem itself: with
+# `solver="SCS"` the QP-first screening is off (`qp_solver` stays `None`), so every step is SCS's, and the
+# result says so (`SolveResult.solver`; `summary()` counts `solved_by[<SOLVER>]`). Name `qp_solver` too and
+# the screening comes back in front of your solver. Both ways, on the contractive problem (17) for the first
+# steps of Sec. 5.1:
+
+# %%
+short = settings.steps(40, 15)
+ways = {"auto (screened)": {}, "SCS named": {"solver": "SCS"},
+        "SCS named, DAQP screening": {"solver": "SCS", "qp_solver": "DAQP"}}
+named_runs = {}
+for label, kwargs in ways.items():
+    ctrl = cm.ContractiveNMPC(model, scenario.Q, scenario.R, horizon=N, **kwargs)
+    named_runs[label] = simulate(ctrl, scenario, n_steps=short)
+    summary = named_runs[label].summary()
+    counts = {k[len("solved_by["):-1]: v for k, v in summary.items() if k.startswith("solved_by[")}
+    print(f"{label:<27} solver {ctrl.solver:<8} qp_solver {str(ctrl.qp_solver):<5}: steps settled by {counts}, "
+          f"median step {1e3 * np.median(named_runs[label].solve_time[1:]):.1f} ms, "
+          f"RMS {summary['rms_position_error']:.5f} m")
+
+# %% [markdown]
+# Named alone, SCS settles every step, and its first-order accuracy shows in the RMS error's last digits;
+# behind the screening, the QP settles the steps where (15) is inactive (every one here, `docs/design.md`,
+# decision 1) and SCS is never called: the results are the QP's, whatever cone solver stands behind it.
 #
 # ## 4. How (15) reaches the solver
 #
@@ -323,6 +351,9 @@ assert tightened.status == "optimal" and tightened.path == "socp" and tube.dual(
 assert by_pass[0].count("qp") == len(by_pass[0]) and 0 < passes.count("qp") < len(passes)
 assert all(r.fallback_count == 0 and r.completed for _, r in runs.values()) and deviation < 1e-2
 assert gap < 1e-5 and iterations["cone |r| <= sqrt(J0)"] <= iterations["literal J <= J0"]
+assert set(named_runs["SCS named"].solved_by) == {"SCS"}                      # a named solver solves every step
+assert set(named_runs["auto (screened)"].solved_by) == {"DAQP"}              # the default screens (15) with a QP
+assert set(named_runs["SCS named, DAQP screening"].solved_by) <= {"DAQP", "SCS"}
 
 # %% [markdown]
 # ## Questions

@@ -132,3 +132,17 @@ def test_describe_prints_each_group_with_its_equation(model, climb):
     assert "the same set, exactly" in text and "softened" in text and "sqrt_J0" not in text.split("symbols:")[0]
     md = ctrl._repr_markdown_()
     assert r"\mathcal J(k) \le \mathcal J_0(k)" in md and "| `(21)` |" in md
+
+
+def test_describe_names_only_the_symbols_its_equations_use(model, climb):
+    """The plain problem's equations use no weight factor and no tube; the tube problem's use both; offsets and
+    L_P_e_N, which no printed equation writes, are listed for neither."""
+    def symbols(ctrl):
+        return [line.strip().split(":")[0] for line in ctrl.describe().split("symbols:")[1].splitlines() if line.strip()]
+
+    plain, tube = make("plain", model, climb), make("tube", model, climb)
+    assert symbols(plain) == ["dx, du", "x_lin, u_lin", "x_ref, u_ref", "A, B_u", "c"]
+    assert {"L_Q, L_R, L_P", "sqrt_J0", "tube_weight", "sqrt_J0_delta"} <= set(symbols(tube))
+    assert not {"e_x, e_u", "L_P_e_N"} & set(symbols(tube))
+    assert "tube_weight" not in symbols(make("contractive", model, climb))
+    assert "`sqrt_J0_delta`" in tube._repr_markdown_() and "`tube_weight`" not in plain._repr_markdown_()

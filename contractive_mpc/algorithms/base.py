@@ -6,10 +6,10 @@ problem, solves it through :mod:`.backends`, decides whether a solution may be a
 its duals and active sets, and renders it for reading. The math lives in the problem classes;
 nothing here depends on the paper's equations except through the hooks.
 
-It also holds the three records one pass of a linearize-and-solve loop hands around:
-:class:`ConeBound` (one declaration of a constraint ``|r| <= sqrt(bound)``, such as (15) and
-(21)), :class:`PassBounds` (the right-hand sides of those constraints at one pass) and
-:class:`PassOutcome` (what one solve of the linearized problem gave).
+The records it hands around live next to it: :class:`~.cones.ConeBound` (one declaration of a
+constraint ``|r| <= sqrt(bound)``, such as (15) and (21)) in :mod:`.cones`;
+:class:`~.passes.PassBounds` (the right-hand sides of those constraints at one pass) and
+:class:`~.passes.PassOutcome` (what one solve of the linearized problem gave) in :mod:`.passes`.
 
 Solver choice
 -------------
@@ -35,7 +35,7 @@ import resource
 import time
 import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from types import MappingProxyType
 
 import cvxpy as cp
@@ -47,9 +47,11 @@ from ..errors import ConstraintError, InvalidInputError, ProblemCompiledError, P
 from ..linearization import Linearization, linearize_rollout
 from ..validation import as_array, choice, positive_int, weight_matrix
 from . import describe as _describe
-from .backends import BACKENDS, IN_PLACE_SOLVERS, SCREEN_RTOL, ConeCheck, SolveOutcome, generic_check, make_backend
+from .backends import BACKENDS, IN_PLACE_SOLVERS, ConeCheck, SolveOutcome, generic_check, make_backend
 from .backends.solvers import check_options, is_linear_constraint, solver_name
+from .cones import ConeBound
 from .extension import ConstraintGroups, Prediction, build_group
+from .passes import PassBounds, PassOutcome
 from .result import SolveResult
 
 #: Readings of the last move of the warm start (16): ``"paper"`` takes the paper's ``0``
@@ -124,137 +126,19 @@ def assign(parameter: cp.Parameter, value) -> None:
     parameter.save_value(np.asarray(value, dtype=float).reshape(parameter.shape))
 
 
-@dataclass(frozen=True)
-class ConeBound:
-    """One constraint ``|r| <= sqrt(bound)``, declared once (:meth:`ConvexController.cone`).
-
-    (15) and (21) are each such a cone: ``J = |r|^2`` bounded by ``J0``, ``J^Delta = |v|^2`` by
-    ``J0^Delta``. From this one declaration the package derives the constraint itself, the
-    QP-first screening's test (:meth:`holds`), the relative margin of the active set
-    (:meth:`margin`) and the multiplier of the paper's form ``J <= bound`` (:meth:`paper_dual`).
-
-    Attributes
-    ----------
-    label : str
-        The group's label, e.g. ``"(15)"``.
-    residual : cvxpy.Expression
-        ``r``, a vector whose squared norm is the bounded quantity.
-    root : cvxpy.Parameter
-        ``sqrt(bound)``, set at every pass.
-    value : callable () -> numpy.ndarray
-        The numpy twin of ``residual``: its value at the Variables' current values (tested
-        equal to ``residual.value``; cvxpy's own evaluation costs about 0.16 ms).
-    constraint : cvxpy.Constraint
-        ``cp.norm(residual) <= root``.
-    """
-
-    label: str
-    residual: cp.Expression
-    root: cp.Parameter
-    value: Callable[[], np.ndarray]
-    constraint: cp.Constraint
-
-    def norm(self) -> float:
-        """``|r|`` at the Variables' current values, in numpy."""
-        return float(np.linalg.norm(self.value()))
-
-    def holds(self) -> bool:
-        """Whether ``|r| <= sqrt(bound)`` holds at the current values, to :data:`SCREEN_RTOL` relative."""
-        return self.norm() <= float(self.root.value) * (1.0 + SCREEN_RTOL)
-
-    def margin(self) -> float:
-        """Relative margin ``1 - |r| / sqrt(bound)``."""
-        return 1.0 - self.norm() / max(float(self.root.value), 1e-300)
-
-    def paper_dual(self, mu: float) -> float:
-        """The multiplier of ``|r|^2 <= bound`` from the multiplier ``mu`` of the cone: ``mu / (2 sqrt(bound))``.
-
-        The two Lagrangians have the same stationary point.
-        """
-        return float(mu) / (2.0 * max(float(self.root.value), 1e-12))
-
-    def check(self) -> ConeCheck:
-        """The screening's test of this group (:mod:`.backends.screening`)."""
-        return ConeCheck(self.label, (self.constraint,), self.holds)
-
-
-@dataclass(frozen=True)
-class PassBounds:
-    """The right-hand sides of the contractive constraints at one pass.
-
-    Attributes
-    ----------
-    J0 : float
-        The bound of (15): the cost (12) of ``du = 0`` around the pass's linearization, or of
-        the instant's warm start (Algorithm 2, ``bounds="instant"``).
-    J0_delta : float
-        The bound of (21), ``J0^Delta``; NaN for problems without a tube.
-    """
-
-    J0: float
-    J0_delta: float = float("nan")
-
-
-@dataclass(frozen=True)
-class PassOutcome:
-    """What one solve of the linearized problem gave (:meth:`ConvexController.solve_pass`).
-
-    Attributes
-    ----------
-    accepted : bool
-        Whether the solution may be applied (:meth:`ConvexController.accept`): ``optimal``, or
-        ``optimal_inaccurate`` verified feasible. When False, ``u``, ``x`` are None and ``J`` NaN.
-    status : str
-        The solver's status.
-    lin : Linearization
-        The linearization the problem was solved around.
-    bounds : PassBounds
-        The bounds the pass was solved with.
-    path : str
-        ``"qp"`` or ``"socp"`` (:attr:`SolveResult.path`).
-    solver : str
-        The solver that settled the solve (the QP solver on the ``"qp"`` path of a screened
-        problem, the cone solver on ``"socp"``).
-    u, x : numpy.ndarray or None
-        ``u^r + du*`` and ``x^r + dx*``.
-    J : float
-        The cost (12) of the solution under the LTV model.
-    active : tuple of str
-        :meth:`ConvexController.active_constraints` at the solution.
-    fields : Mapping
-        What the problem class adds (:meth:`ConvexController.pass_fields`), e.g. ``J_delta``.
-    """
-
-    accepted: bool
-    status: str
-    lin: Linearization
-    bounds: PassBounds
-    path: str
-    solver: str
-    u: np.ndarray | None = None
-    x: np.ndarray | None = None
-    J: float = float("nan")
-    active: tuple[str, ...] = ()
-    fields: Mapping = field(default_factory=lambda: MappingProxyType({}))
-
-    @property
-    def step(self) -> float:
-        """``||u* - u^r||_inf``: how far the solution moved from the linearization inputs (Step 6)."""
-        return float(np.max(np.abs(self.u - self.lin.u))) if self.accepted else float("nan")
-
-
 _RESULT_FIELDS = frozenset(f.name for f in fields(SolveResult))
 
 
 class ConvexController:
     """Base of the problem classes: one convex problem per pass, compiled once, solved in place.
 
-    A problem class states its problem in public hooks; the base calls them in this order.
+    A problem class states its problem in public hooks; the base calls them in this order
+    (``*``: required; the others have defaults, extend them with ``super()``).
 
     When the controller is built (once):
 
-    1. :meth:`declare` -- the Variables (at least ``dx``, ``du``) and Parameters.
-    2. :meth:`cost` -- the cost, a cvxpy expression, kept as ``self.J``.
+    1. :meth:`declare` * -- the Variables (at least ``dx``, ``du``) and Parameters.
+    2. :meth:`cost` * -- the cost, a cvxpy expression, kept as ``self.J``.
     3. :meth:`constraint_groups` -- the constraints, a dict ``label -> list``; a cone bound
        ``|r| <= sqrt(bound)`` is declared with :meth:`cone` inside it.
     4. :meth:`objective` -- what is minimized (``self.J`` unless the class adds terms).
@@ -262,23 +146,21 @@ class ConvexController:
     The base then assembles the problem with your :meth:`add_constraint` groups, checks it
     DPP, chooses the solvers and compiles it (:mod:`.backends`).
 
-    At every pass (:meth:`solve_pass`, the one place where a linearized problem is solved):
+    At every instant, the algorithm (:meth:`solve` *) runs over the public pass methods:
+    :meth:`check_inputs`, :meth:`warm_start` * (the initial sequence), :meth:`linearize`,
+    :meth:`bounds_at` * (the bounds of the contractive constraints around a linearization),
+    :meth:`solve_pass`, :meth:`conclude`, :meth:`remember` (Algorithm 1 in :mod:`.plain`,
+    Algorithm 2 in :mod:`.iterated`). Inside them:
 
-    5. :meth:`set_parameters` -- every Parameter from the linearization and the bounds.
-    6. the solve (:meth:`optimize`), :meth:`accept`, and :meth:`pass_fields` -- values the
-       class reads off an accepted solution (e.g. ``J_delta``).
+    5. :meth:`set_parameters` * -- every Parameter from the linearization and the bounds, at
+       the start of :meth:`solve_pass`, the one place where a linearized problem is solved
+       (then :meth:`optimize`, :meth:`accept`);
+    6. :meth:`pass_fields` -- values the class reads off an accepted solution (``J_delta``);
+    7. :meth:`step_fields` -- fields of the instant's :class:`SolveResult` computed once from
+       the applied sequence, in :meth:`conclude` (the reported tube).
 
-    At the end of an instant (:meth:`conclude`):
-
-    7. :meth:`step_fields` -- fields of the :class:`SolveResult` computed once from the
-       applied sequence (e.g. the reported tube).
-
-    And :meth:`bounds_at` (the bounds of the contractive constraints around a linearization),
-    :meth:`equations` (the math as text, for :meth:`describe`) and :meth:`reset`. The algorithm
-    itself is :meth:`solve`, written over the public pass methods :meth:`check_inputs`,
-    :meth:`warm_start`, :meth:`linearize`, :meth:`bounds_at`, :meth:`solve_pass`,
-    :meth:`conclude` and :meth:`remember` (Algorithm 1 in :mod:`.plain`, Algorithm 2 in
-    :mod:`.iterated`). How solvers are chosen: the module docstring.
+    And :meth:`cost_value` (the cost at the solution, ``J``), :meth:`equations` (the math as
+    text, for :meth:`describe`) and :meth:`reset`. How solvers are chosen: the module docstring.
 
     Parameters
     ----------
@@ -303,6 +185,18 @@ class ConvexController:
         How the problem reaches its solver (module docstring).
     warm_start : {"paper", "hover"}, optional
         The last move of the warm start (16) (:meth:`warm_start`; docs/design.md, decision 7).
+
+    Attributes
+    ----------
+    problem : cvxpy.Problem
+        Built once; every pass updates its Parameters. After a solve its Variables and dual
+        values hold the solution on every backend (``problem.status`` and ``problem.value``
+        only with ``backend="cvxpy"``; the :class:`SolveResult` carries both).
+    constraints : ConstraintGroups
+        The constraints grouped by the paper's equation numbers (and your labels), read-only.
+    prediction : Prediction
+        The predicted trajectory as cvxpy expressions, for constraints of your own (set by the
+        problem class's :meth:`cost`).
     """
 
     name = "convex"
@@ -396,6 +290,10 @@ class ConvexController:
         ``outcome`` the accepted pass or None at a fallback.
         """
         return {}
+
+    def warm_start(self, u_ref: np.ndarray) -> np.ndarray:
+        """The initial input sequence of an instant, (16) in :class:`~.plain.PlainNMPC`."""
+        raise NotImplementedError(f"{type(self).__name__} must give its warm start")
 
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
         """The bounds of the contractive constraints for a pass around ``lin``: the costs of ``du = 0``."""
@@ -764,12 +662,39 @@ class ConvexController:
 
     # ------------------------------------------------------------------ run state
     def reset(self) -> None:
-        """Forget everything a run leaves behind: warm start, solver state, terminal weight.
+        """Forget everything a run leaves behind: warm start, solver state.
 
         A reset controller gives bit-identical results to a freshly built one.
         """
         self._previous = None
         self._backend_impl.reset()
+
+    def precompute(self, reference_states) -> int:
+        """Compute the terminal weights a run along these reference states will need, ahead of it.
+
+        The weights are cached per equilibrium (the heading, to the degree, for the
+        quadcopter); the first run through new headings pays for them (docs/design.md,
+        "Facts measured"). Call this before timing a run.
+
+        Parameters
+        ----------
+        reference_states : array_like, shape (K, nx)
+            States whose neighbourhood the predictions will visit (each and 2 degrees of
+            heading either side, for the quadcopter).
+
+        Returns
+        -------
+        int
+            Terminal weights now in the cache.
+        """
+        states = as_array("reference_states", reference_states, (None, self.model.nx))
+        for x in states:
+            for offset in (-2, -1, 0, 1, 2):
+                probe = np.array(x, dtype=float)
+                if probe.size > 8:
+                    probe[8] += np.radians(offset)
+                self._terminal_weight(probe)
+        return len(self._terminal_weight)
 
     # ------------------------------------------------------------------ reading the math
     def describe(self) -> str:

@@ -33,7 +33,6 @@ import numpy as np
 from ..cost import quadratic_cost
 from ..linearization import Linearization
 from ..threads import single_blas_thread
-from ..validation import as_array
 from . import describe as _describe
 from .base import ACTIVE_DUAL_TOL, ACTIVE_MARGIN_TOL, FEASIBILITY_TOL, WARM_STARTS, ConvexController, PassBounds, assign
 from .extension import Prediction
@@ -43,20 +42,9 @@ from .result import SolveResult
 class PlainNMPC(ConvexController):
     """Plain NMPC by successive linearization, problem (14), Algorithm 1.
 
-    Parameters: those of :class:`~contractive_mpc.algorithms.base.ConvexController`
+    Parameters and attributes: those of :class:`~contractive_mpc.algorithms.base.ConvexController`
     (``model, Q, R, horizon=3, terminal="dare", solver="auto", solver_options=None,
     qp_solver="auto", qp_solver_options=None, backend="auto", warm_start="paper"``).
-
-    Attributes
-    ----------
-    problem : cvxpy.Problem
-        Built once; every pass updates its Parameters. After a solve its Variables and dual
-        values hold the solution on every backend (``problem.status`` and ``problem.value``
-        only with ``backend="cvxpy"``; the :class:`SolveResult` carries both).
-    constraints : ConstraintGroups
-        The constraints grouped by the paper's equation numbers (and your labels), read-only.
-    prediction : Prediction
-        The predicted trajectory as cvxpy expressions, for constraints of your own.
     """
 
     name = "plain"
@@ -228,56 +216,24 @@ class PlainNMPC(ConvexController):
         self.P, self._L_P = self._P0
         assign(self.L_P, self._L_P)
 
-    def precompute(self, reference_states) -> int:
-        """Compute the terminal weights a run along these reference states will need, ahead of it.
-
-        The weights are cached per equilibrium (the heading, to the degree, for the
-        quadcopter); the first run through new headings pays for them (docs/design.md,
-        "Facts measured"). Call this before timing a run.
-
-        Parameters
-        ----------
-        reference_states : array_like, shape (K, nx)
-            States whose neighbourhood the predictions will visit (each and 2 degrees of
-            heading either side, for the quadcopter).
-
-        Returns
-        -------
-        int
-            Terminal weights now in the cache.
-        """
-        states = as_array("reference_states", reference_states, (None, self.model.nx))
-        for x in states:
-            for offset in (-2, -1, 0, 1, 2):
-                probe = np.array(x, dtype=float)
-                if probe.size > 8:
-                    probe[8] += np.radians(offset)
-                self._terminal_weight(probe)
-        return len(self._terminal_weight)
-
     def equations(self) -> list[tuple[str, str, str]]:
         """``(label, LaTeX, text)`` of the cost (12) and the groups of (14) (see :mod:`.describe`)."""
         return _describe.plain_groups(self)
 
 
-_MOVED = {"available_memory_mib", "FixedAttribute", "COMPILE_MEMORY_SHARE", "DENSE_QP_LIMIT"}
+_MOVED = {"available_memory_mib": "base", "FixedAttribute": "base", "COMPILE_MEMORY_SHARE": "base",
+          "DENSE_QP_LIMIT": "base", "SCREEN_RTOL": "backends"}
 
 
 def __getattr__(name: str):
-    """Names that moved to :mod:`.base` (and :mod:`.backends`), kept working with a DeprecationWarning."""
-    from . import backends, base
+    """Names that moved to :mod:`.base` or :mod:`.backends`, kept working with a DeprecationWarning."""
+    if name not in _MOVED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
 
-    if name in _MOVED or name == "SCREEN_RTOL":
-        warnings.warn(f"contractive_mpc.algorithms.plain.{name} moved to contractive_mpc.algorithms."
-                      f"{'backends' if name == 'SCREEN_RTOL' else 'base'}", DeprecationWarning, stacklevel=2)
-        return getattr(backends if name == "SCREEN_RTOL" else base, name)
-    if name == "weight_factor":
-        from .. import cost
-
-        warnings.warn("contractive_mpc.algorithms.plain.weight_factor: import it from contractive_mpc.cost",
-                      DeprecationWarning, stacklevel=2)
-        return cost.weight_factor
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    warnings.warn(f"contractive_mpc.algorithms.plain.{name} moved to contractive_mpc.algorithms.{_MOVED[name]}",
+                  DeprecationWarning, stacklevel=2)
+    return getattr(importlib.import_module(f"{__package__}.{_MOVED[name]}"), name)
 
 
 __all__ = ["ACTIVE_DUAL_TOL", "ACTIVE_MARGIN_TOL", "FEASIBILITY_TOL", "WARM_STARTS", "PlainNMPC"]
