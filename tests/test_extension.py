@@ -138,7 +138,8 @@ def test_describe_names_only_the_symbols_its_equations_use(model, climb):
     """The plain problem's equations use no weight factor and no tube; the tube problem's use both; offsets and
     L_P_e_N, which no printed equation writes, are listed for neither."""
     def symbols(ctrl):
-        return [line.strip().split(":")[0] for line in ctrl.describe().split("symbols:")[1].splitlines() if line.strip()]
+        listed = ctrl.describe().split("symbols:")[1].splitlines()
+        return [line.strip().split(":")[0] for line in listed if line.strip()]
 
     plain, tube = make("plain", model, climb), make("tube", model, climb)
     assert symbols(plain) == ["dx, du", "x_lin, u_lin", "x_ref, u_ref", "A, B_u", "c"]
