@@ -9,7 +9,7 @@ Commands
 
 ``compare ...``
     Algorithms side by side on identical wind realisations (Sec. 5.3); see
-    :mod:`contractive_mpc.compare_cli`.
+    :mod:`contractive_mpc.compare.cli`.
 ``grade SUBMISSION --assignment NAME --out results.json`` and ``grade-all DIR``
     The homework autograder; see :mod:`contractive_mpc.grader`.
 
@@ -101,7 +101,7 @@ def _cmd_figures(args) -> int:
 
 
 def _add_compare(sub) -> None:
-    from .compare_cli import add_parser
+    from .compare.cli import add_parser
 
     add_parser(sub)
 

@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from contractive_mpc import PlainNMPC
 from contractive_mpc import compare as cmp
 from contractive_mpc.algorithms.result import SolveResult
-from contractive_mpc.compare_cli import add_parser
+from contractive_mpc.compare.cli import add_parser
 from contractive_mpc.errors import ComparisonInterrupted, InvalidInputError, SchedulerUnreachableError
 from contractive_mpc.scenarios import climb_forward_land
 from contractive_mpc.simulation import LOST_POSITION_ERROR, SimulationResult
@@ -167,7 +167,7 @@ class FreeFall:
 
 
 def test_compare_takes_factories_and_instances_with_their_labels(fast_comparison):
-    ctrl = plain_factory(cmp._model(), climb_forward_land(), 3)
+    ctrl = plain_factory(cmp.controllers._model(), climb_forward_land(), 3)
     got = cmp.compare({"factory": plain_factory, "instance": ctrl, "named": "plain"}, seeds=[0, 1], n_steps=FAST)
     by_label = {}
     for row in got.rows:
@@ -182,7 +182,7 @@ def test_a_factory_runs_in_worker_processes_and_an_instance_is_refused_there():
     rows = cmp.compare({"lam": lambda m, s, n: PlainNMPC(m, s.Q, s.R, horizon=n)}, seeds=[0, 1], n_steps=10,
                        n_jobs=2).rows
     assert [r["seed"] for r in rows] == [0, 1] and all(r["completed"] for r in rows)
-    ctrl = plain_factory(cmp._model(), climb_forward_land(), 3)
+    ctrl = plain_factory(cmp.controllers._model(), climb_forward_land(), 3)
     with pytest.raises(InvalidInputError, match=r"algorithms: \['plain'\] are controller instances.*factory"):
         cmp.compare([ctrl], n_steps=10, n_jobs=2)
 
@@ -205,7 +205,7 @@ def test_a_broken_factory_is_refused_before_the_first_case():
 
 
 def test_lost_flights_are_flagged_and_counted():
-    got = cmp.compare([FreeFall(cmp._model())], seeds=[0, 1], n_steps=20)
+    got = cmp.compare([FreeFall(cmp.controllers._model())], seeds=[0, 1], n_steps=20)
     for row, run in zip(got.rows, got.runs, strict=True):
         assert row["lost"] is True and run.lost
         k = int(np.argmax(run.position_error > LOST_POSITION_ERROR))
@@ -282,7 +282,7 @@ def test_a_dask_sweep_loses_nothing_when_a_worker_is_killed_mid_run(tmp_path, fa
 def test_tables_are_bit_identical_whatever_the_order_and_the_engine(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     kw = {"seeds": [0, 1], "n_steps": 8}
-    cmp._controller.cache_clear()
+    cmp.controllers._controller.cache_clear()
     cmp.compare(["tube", "plain"], out=tmp_path / "jobs1", **kw)
     reference = table_without_timings(tmp_path / "jobs1")
     cmp.compare(["tube", "plain"], out=tmp_path / "reversed", **{**kw, "seeds": [1, 0]})  # the same controllers
@@ -488,3 +488,12 @@ def test_compare_command_prints_the_table_and_writes_the_files(tmp_path, capsys)
     assert len(list((tmp_path / cmp.RUNS_FOLDER).iterdir())) == 1
     with pytest.raises(SystemExit):
         parser.parse_args(["compare", "--algorithms", "nope"])
+
+
+def test_the_old_command_module_still_imports_with_a_deprecation_warning():
+    import importlib
+
+    sys.modules.pop("contractive_mpc.compare_cli", None)
+    with pytest.warns(DeprecationWarning, match=r"contractive_mpc\.compare\.cli"):
+        old = importlib.import_module("contractive_mpc.compare_cli")
+    assert old.add_parser is add_parser
