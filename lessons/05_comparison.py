@@ -77,7 +77,8 @@ print(fig5.format_table(title="Sec. 5.1, seed 0, warm start (16) read literally"
 
 # %% [markdown]
 # "success" is the package's landing criterion, judged at the touchdown time (on the ground within
-# 5 cm, within 0.5 m of the pad); a shortened run cannot be judged ("n/a"). `Comparison.plot()` returns a
+# 0.3 m, within 0.5 m of the pad, never lost; the footer of the table says it); a shortened run cannot be
+# judged ("n/a"). `Comparison.plot()` returns a
 # matplotlib figure: accuracy against computation on the left, the position error of each run against
 # time on the right (the Fig. 5 of the paper).
 

@@ -460,6 +460,48 @@ def test_robustness_sweep_judges_landings_and_stops_an_algorithm_once_it_fails()
     assert "100 %" in sweep.format_success_table() and "0 %" in sweep.format_success_table()
 
 
+
+def test_the_papers_flight_and_the_readme_examples_count_as_successes():
+    # The README's example flies the iterated robust NMPC at N = 3 on seeds 0 and 1; seed 0 is the flight of
+    # Fig. 2, 5.6 cm above the ground at the touchdown time (a failure under the former 5 cm tolerance).
+    got = cmp.compare(["iterated"], seeds=[0, 1])
+    for row in got.rows:
+        assert row["evaluated_at_s"] == pytest.approx(35.0)
+        assert row["success"] is True and row["failure"] == "", row
+    assert got.summary()[0]["success_rate"] == 1.0
+    assert "| 100 %" in got.format_table() and "success: share of the runs judged" in got.format_table()
+
+
+class StuckThrottle:
+    """Plain NMPC whose rotors stick at 1.1 x the hover speed from 5 s to 6.5 s: the vehicle climbs away (lost), then
+    flies back and lands on the pad."""
+
+    name = "stuck"
+
+    def __init__(self, model, scenario, horizon):
+        self.inner = PlainNMPC(model, scenario.Q, scenario.R, horizon=horizon, warm_start="hover")
+        self.model, self.horizon, self.k = model, horizon, 0
+
+    def reset(self):
+        self.k = 0
+        self.inner.reset()
+
+    def solve(self, x, x_ref, u_ref, d):
+        res = self.inner.solve(x, x_ref, u_ref, d)
+        if 50 <= self.k < 65:
+            res.u[0] = 1.1 * self.model.model.hover_speed
+        self.k += 1
+        return res
+
+
+def test_a_lost_flight_is_a_failure_even_when_it_lands():
+    (row,) = cmp.compare({"stuck": StuckThrottle}, seeds=[0]).rows
+    assert row["lost"] is True and 5.0 < row["lost_at_s"] < 7.0
+    # Every other condition of the criterion holds: only the lost flight makes it fail.
+    assert row["completed"] and row["fallbacks"] == 0 and row["min_altitude_m"] >= -cmp.GROUND_TOLERANCE
+    assert abs(row["touchdown_altitude_m"]) <= cmp.GROUND_TOLERANCE and row["landing_error_m"] < cmp.LANDING_BOUND
+    assert row["success"] is False and row["failure"].startswith("lost at"), row
+
 def test_equal_accuracy_ratio_picks_the_shortest_matching_horizon():
     def row(alg, N, rms, ms):
         return {"algorithm": alg, "N": N, "scenario": "s", "wind_N": 1.0, "seed": 0, "rms_error_m": rms,

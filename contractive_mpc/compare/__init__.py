@@ -85,21 +85,26 @@ problem in a fresh process, is excluded from the statistics and reported as
 
 Success of a run
 ----------------
-Evaluated at the touchdown time ``scenario.values["touchdown_time"]`` (the model has no
-ground contact and after touchdown the gusts move the hovering vehicle by up to 0.3 m):
+The ``success`` column of the table is the share of the judged runs that landed. A run
+succeeds when, judged at the touchdown time ``scenario.values["touchdown_time"]`` (35 s for
+Sec. 5.1; the model has no ground contact and after touchdown the gusts move the hovering
+vehicle by up to 0.3 m):
 
 - no failed step: the run completed (no exception, no NaN) and no step fell back to its
   warm start;
-- the altitude at touchdown is within :data:`GROUND_TOLERANCE` (0.05 m) of the ground, and
-  it was never below ``-GROUND_TOLERANCE`` before;
+- it was never lost: its position error stayed below
+  :data:`~contractive_mpc.simulation.LOST_POSITION_ERROR` (1.5 m) and it did not blow up;
+- the altitude at touchdown is within :data:`GROUND_TOLERANCE` (0.3 m, one second of the
+  0.3 m/s descent) of the ground, and it was never below ``-GROUND_TOLERANCE`` before;
 - the horizontal distance to the reference at touchdown is below ``landing_bound``
   (:data:`LANDING_BOUND`, 0.5 m: a landing pad of 1 m diameter).
 
-A run that ends before touchdown (a shortened ``n_steps``) has its landing columns taken at
-its last state and ``success`` empty (``None``): it cannot be judged. Independently of
-success, ``lost`` flags a flight that left the 1.5 m tube around its reference
-(:data:`~contractive_mpc.simulation.LOST_POSITION_ERROR`) or blew up, and ``lost_at_s``
-says when; the summary counts them.
+The paper's own flight (Fig. 2: iterated robust NMPC, N = 3, seed 0, 1 N) succeeds; the
+measurement behind the tolerance is in ``docs/design.md`` ("What counts as a success"). The
+``failure`` column says which condition failed. A run that ends before touchdown (a shortened
+``n_steps``) has its landing columns taken at its last state and ``success`` empty (``None``,
+"n/a" in the table) unless it already failed: it cannot be judged. ``lost`` flags a lost
+flight and ``lost_at_s`` says when; the summary counts them.
 
 Modules
 -------

@@ -20,8 +20,10 @@ from .controllers import ALGORITHM_NAMES, _is_controller, _NamedAlgorithm
 
 __all__ = ["GROUND_TOLERANCE", "LANDING_BOUND", "Case", "make_cases"]
 
-#: Altitude tolerance of the success criterion (m).
-GROUND_TOLERANCE = 0.05
+#: Altitude tolerance of the success criterion (m): at the touchdown time the vehicle is within it of the
+#: ground, and never deeper than it before. One second of the 0.3 m/s descent of Sec. 5.1: on the ground within
+#: about a second of the schedule (why this value: docs/design.md, "What counts as a success").
+GROUND_TOLERANCE = 0.3
 #: Default bound of the horizontal touchdown error of the success criterion (m).
 LANDING_BOUND = 0.5
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..io import atomic_open, save_figure
+from .cases import GROUND_TOLERANCE, LANDING_BOUND
 from .controllers import ALGORITHM_NAMES
 from .run import COLUMNS, _nan_stat
 
@@ -155,7 +156,7 @@ class Comparison:
 
     # ------------------------------------------------------------------ text
     def format_table(self, *, title: str = "Comparison (means over seeds)") -> str:
-        """The summary as a Markdown table.
+        """The summary as a Markdown table, with a footer that says what "success" and "lost" count.
 
         Parameters
         ----------
@@ -165,7 +166,13 @@ class Comparison:
         Returns
         -------
         str
+            The table, then the footer: ``success`` is the share of the judged runs that
+            landed (the criterion of the :mod:`contractive_mpc.compare` docstring, "Success of
+            a run"), "n/a" when no run reached the touchdown; ``lost`` counts the flights that
+            strayed from their reference.
         """
+        from ..simulation import LOST_POSITION_ERROR
+
         rows = self.summary()
         headers = ["algorithm", "N", "scenario", "wind (N)", "runs", "success", "lost", "RMS err (m)", "max err (m)",
                    "landing err (m)", "median (ms)", "p95 (ms)", "max (ms)", "solves/step", "contractive active",
@@ -174,7 +181,12 @@ class Comparison:
                   r["lost"], f"{r['rms_error_m']:.3f}", f"{r['max_error_m']:.3f}", f"{r['landing_error_m']:.3f}",
                   f"{r['step_median_ms']:.2f}", f"{r['step_p95_ms']:.2f}", f"{r['step_max_ms']:.2f}",
                   f"{r['solves_per_step']:.2f}", f"{r['contractive_active']:.1f}", r["fallbacks"]] for r in rows]
-        return markdown_table(headers, cells, title)
+        footer = (f"success: share of the runs judged at the touchdown time that landed: no failed step, never lost, "
+                  f"within {GROUND_TOLERANCE:g} m of the ground at touchdown and never below -{GROUND_TOLERANCE:g} m "
+                  f"before, within landing_bound ({LANDING_BOUND:g} m by default) of the pad; n/a: no run reached the "
+                  f"touchdown. lost: flights more than {LOST_POSITION_ERROR:g} m from their reference. Each run's "
+                  "'failure' says why it failed.")
+        return markdown_table(headers, cells, title) + "\n\n" + footer
 
     def format_success_table(self, *, title: str = "Success rate per wind amplitude") -> str:
         """Success rate of each (algorithm, N) against the wind amplitude, as a Markdown table.

@@ -146,6 +146,9 @@ def _run(case: Case):
     min_h = float(finite_h.min()) if finite_h.size else float("nan")
     if not min_h >= -GROUND_TOLERANCE:
         failure.append(f"below ground ({min_h:.3f} m)")
+    lost_step = result.lost_step
+    if lost_step is not None:  # a flight that strayed from its reference failed, whatever its landing
+        failure.append(f"lost at {lost_step * scenario.Ts:.1f} s")
     if reached:
         if not abs(h[-1]) <= GROUND_TOLERANCE:
             failure.append(f"altitude at touchdown {h[-1]:.3f} m")
@@ -154,7 +157,6 @@ def _run(case: Case):
         success = not failure
     else:
         success = False if failure else None
-    lost_step = result.lost_step
     row = {
         "algorithm": case.algorithm, "N": case.horizon, "scenario": case.scenario, "wind_N": case.wind_amplitude,
         "seed": case.seed, "wind_id": wind_id(scenario.wind), "steps": K, "completed": result.completed,
