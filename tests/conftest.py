@@ -22,9 +22,9 @@ ROBUST = ("tube", "iterated")
 
 #: The tests left out of the contributors' quick loop (``bash scripts/test.sh --quick``, i.e. ``-m "not slow"``),
 #: as ``file::function`` (every parametrization): each took 3 s or more in a full run with ``--durations=0`` on
-#: the 2-core machine (docs/design.md, "The quick loop"). Every test marked ``notebook`` is slow too, and so is
-#: every test that requests a fixture of :data:`SLOW_FIXTURES`. The full suite (``bash scripts/test.sh``,
-#: ``.ci/run``) runs them all.
+#: the 2-core machine (docs/design.md, "The quick loop for contributors"). Every test marked ``notebook`` is
+#: slow too, and so is every test that requests a fixture of :data:`SLOW_FIXTURES`. The full suite
+#: (``bash scripts/test.sh``, ``.ci/run``) runs them all.
 SLOW_TESTS = frozenset({
     "test_algorithms.py::test_J_never_exceeds_J0_at_any_step_eq15",
     "test_algorithms.py::test_every_algorithm_flies_the_spiral_of_sec52_and_lands",
