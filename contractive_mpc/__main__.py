@@ -9,7 +9,7 @@ Commands
 
 ``compare ...``
     Algorithms side by side on identical wind realisations (Sec. 5.3); see
-    :mod:`contractive_mpc.compare_cli`.
+    :mod:`contractive_mpc.compare.cli`.
 ``codegen [--horizons N ...] [--info]``
     Compile the quadcopter's rollout Jacobians ahead of time into the cache of
     :mod:`contractive_mpc.codegen`, or show the cache.
@@ -104,7 +104,7 @@ def _cmd_figures(args) -> int:
 
 
 def _add_compare(sub) -> None:
-    from .compare_cli import add_parser
+    from .compare.cli import add_parser
 
     add_parser(sub)
 
