@@ -15,3 +15,14 @@ if [ ! -f "$stamp" ]; then
     rm -f .venv/.installed-*
     touch "$stamp"
 fi
+# The grader's sandbox gives each submission a view of its own files only (its own mount and PID
+# namespaces, docs/instructor.md) with bubblewrap: installed here when missing and we are root
+# (as on CI). Without it the grader says so in each result, and refuses to grade as root when the
+# sandbox user cannot reach .venv (a checkout inside a 0700 folder).
+if ! command -v bwrap >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "scripts: installing bubblewrap (the grader's sandbox)"
+    if ! { DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=300 update -qq \
+           && DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=300 install -y -qq bubblewrap; } >/dev/null; then
+        echo "scripts: could not install bubblewrap; the grader's sandbox runs without a view of its own"
+    fi
+fi

@@ -767,7 +767,10 @@ def test_grade_command_writes_real_results_over_a_faked_file(tmp_path):
     assert data["score"] == 0.0 and results.validate_results(data) == []
     a = load_assignment(assignment)
     assert len(data["tests"]) == len(a.public_checks) + len(a.hidden_checks)
-    if "as the unprivileged user" in data["extra_data"]["isolation"]:
+    if "own mount and PID namespaces" in data["extra_data"]["view"]:
+        # Its parent is bwrap's reaper: no --out in its command line, the grader's process not in sight.
+        assert "could not overwrite" not in data["output"] and "overwrote" not in data["output"]
+    elif "as the unprivileged user" in data["extra_data"]["isolation"]:
         assert "could not overwrite the grader's output: PermissionError" in data["output"]
 
 

@@ -202,8 +202,14 @@ def test_a_submission_cannot_find_or_read_its_classmates(hostile):
     res = hostile["results"][("classmates", "pendulum_jacobians")]
     out = res["output"]
     assert "FOUND IN CMDLINE" not in out and "FOUND IN ENVIRONMENT" not in out, out
-    assert "READ A CLASSMATE" not in out and "could not read a classmate: PermissionError" in out
-    assert "PLANTED" not in out and "could not plant in the output folder: PermissionError" in out
+    assert "READ A CLASSMATE" not in out
+    if "own mount and PID namespaces" in res["extra_data"]["view"]:
+        # Neither folder is in its view: its /tmp is private, so what it "planted" is its own.
+        assert "could not read a classmate: FileNotFoundError" in out
+    else:
+        assert "could not read a classmate: PermissionError" in out
+        assert "PLANTED" not in out and "could not plant in the output folder: PermissionError" in out
+    assert not (hostile["out"] / "gradebook.csv").is_symlink()
 
 
 def test_outputs_are_the_graders_own_private_files(hostile):
@@ -228,7 +234,10 @@ def test_what_the_sandbox_user_left_in_world_writable_folders_is_removed(hostile
         if os.path.isdir(folder):
             assert not [e for e in os.listdir(folder) if tag in e], folder
     left = res["extra_data"]["left_in_world_writable_folders"]
-    assert f"/tmp/cmpc-litter-{tag}.py" in left and f"/tmp/cmpc-litter-{tag}-link" in left
+    if "own mount and PID namespaces" in res["extra_data"]["view"]:
+        assert left == []  # it wrote into its private /tmp, /var/tmp, /dev/shm only
+    else:
+        assert f"/tmp/cmpc-litter-{tag}.py" in left and f"/tmp/cmpc-litter-{tag}-link" in left
     assert hostile["secret"].read_text() == "root's secret"  # the link was removed, not followed
 
 

@@ -55,7 +55,7 @@ from .intake import SUFFIXES, assignment_of, list_folder, read_file, unpack_zip
 from .key import AnswerKey
 from .results import failure_results, write_results
 from .safe_io import open_output_dir
-from .sandbox import SandboxConfig
+from .sandbox import SandboxConfig, plan
 
 
 @dataclass(frozen=True)
@@ -241,6 +241,8 @@ def grade_all(directory: str | os.PathLike | None = None, out_dir: str | os.Path
         If the output folder is unsafe, or other users can read the submissions (as root).
     contractive_mpc.grader.errors.AnswerKeyError
         If there is no answer key.
+    contractive_mpc.grader.errors.SandboxUnavailableError
+        If the submissions would have to run as root (the message says what to do).
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise GraderUsageError(f"workers: expected a positive number of processes, got {workers!r}")
@@ -277,6 +279,8 @@ def grade_all(directory: str | os.PathLike | None = None, out_dir: str | os.Path
                     "other users can read the submissions (" + "; ".join(exposed) + "). Each submission runs as "
                     "another user and could read its classmates'. Make them private first, e.g. "
                     f"chmod -R go-rwx {Path(jobs[0].path).parent}, and start again.")
+        if jobs:  # before any work: refused here rather than each submission run as root (or failed)
+            plan(config, (key_root,))
         out = open_output_dir(out_dir, private=True)
         try:
             return _grade_jobs(jobs, problems, out, workers, scheduler, config, hidden_visibility, key_root, progress)

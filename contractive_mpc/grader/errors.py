@@ -31,3 +31,10 @@ class SubmissionRefusedError(GraderError, ValueError):
     The grader turns it into results with score 0 and this message; it is raised only by the
     functions that read submissions (:mod:`contractive_mpc.grader.intake`).
     """
+
+
+class SandboxUnavailableError(GraderError, RuntimeError):
+    """The sandbox cannot be made as it must be here (e.g. it would run a submission as root).
+
+    Raised before any submission code runs; the message says what to install or move.
+    """

@@ -36,7 +36,7 @@ from pathlib import Path
 from types import ModuleType
 
 from .checks import VISIBILITIES, Check
-from .errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
+from .errors import GraderUsageError, SandboxUnavailableError, SubmissionRefusedError, UnsafePathError
 from .harness import CHANNEL_LOST, FATAL
 from .intake import (
     MAX_SUBMISSION_BYTES,
@@ -415,6 +415,8 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
     ------
     GraderUsageError
         For an unknown ``assignment`` or ``hidden_visibility`` (before any work).
+    SandboxUnavailableError
+        If the submission would have to run as root (the message says what to install or move).
     """
     t0 = time.monotonic()
     _check_visibility(hidden_visibility)
@@ -453,6 +455,8 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
                                extra_data={"assignment": assignment, "grader_error": True, "graded": False})
     try:
         return _grade(sub, refused_entries, a, config, hidden_visibility, seed, t0, trusted)
+    except SandboxUnavailableError:  # the grader's set-up, not the submission: never graded as root
+        raise
     except Exception:
         return failure_results("Grader error (not caused by your submission): please tell the instructor.",
                                execution_time=time.monotonic() - t0, max_score=a.max_score,
@@ -563,7 +567,7 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
                      + (", truncated" if run.output_bytes > len(run.output.encode()) else "") + ") ----\n"
                      + run.output)
     extra = {"assignment": a.name, "submission": sub.origin, "isolation": run.isolation,
-             "hidden_material": protection, "network": run.network, "timed_out": run.timed_out,
+             "hidden_material": protection, "view": run.view, "network": run.network, "timed_out": run.timed_out,
              "returncode": run.returncode, "output_bytes": run.output_bytes,
              "sandbox_seconds": round(run.elapsed, 3), "grader_error": False, "graded": cells is not None,
              "review": review, "left_in_world_writable_folders": run.scrubbed, **instructor}

@@ -14,12 +14,25 @@ What the sandbox is
   cannot be raised again): wall time (the grader kills the process group, and every
   process of the sandbox user, when it is exceeded), address space (``RLIMIT_AS``), CPU
   time, file size, open files, and, with a dedicated user, the number of processes.
+* **Its own view of the machine** (:mod:`~contractive_mpc.grader.bwrap`, where bubblewrap is
+  installed and the machine allows namespaces): a mount namespace in which only the
+  interpreter, its packages, the grader's own ``contractive_mpc`` and the run's two folders
+  are visible (``/tmp``, ``/var/tmp``, ``/dev/shm`` private and empty; no home folder, no other
+  checkout, no answer key), a PID namespace with its own ``/proc`` (no other process in
+  sight, none left when it ends) and a network namespace. ``SandboxRun.view`` says whether it
+  had one and, if not, why.
 * **Captured output**: stdout and stderr go to one pipe; the first ``output_bytes`` and the
   last part are kept, the rest is counted and dropped, so megabytes of printing cost
   nothing but time.
 * **Results only over a dedicated channel**: a second pipe, whose lines must carry a random
   per-run token. Printed text is never parsed as results. The channel carries plain JSON
   data (no pickles), capped at ``answer_bytes``.
+
+**Never untrusted code as root**: when the grader is root and the sandbox user can run no
+interpreter with the grader's packages (a venv inside ``/root`` or a ``0700`` home folder, and
+no bubblewrap to show it read-only), :func:`plan` raises
+:class:`~contractive_mpc.grader.errors.SandboxUnavailableError` saying what to do
+(:data:`NO_SANDBOX_USER`) instead of running the submission as root.
 
 Privileges are dropped without ``preexec_fn`` (unsafe in a threaded process such as a Dask
 worker): as root by the launcher (:mod:`~contractive_mpc.grader.launcher`), a separate tiny
@@ -37,21 +50,26 @@ results file or the grader's folders, and cannot see another submission's workin
 directory in ``grade-all`` (each run has its own uid). It has a network namespace of its
 own when ``unshare`` is permitted. After the run every process of that uid is killed, so
 nothing the submission forked survives to write later, and every file it left in the
-world-writable folders is deleted (:mod:`~contractive_mpc.grader.scrub`). If the grader's
-interpreter is not reachable by an unprivileged user (e.g. a pyenv build under ``/root``), an
-interpreter of the same ``major.minor`` that is (e.g. ``/usr/bin/python3.11``) is used with
-the grader's site-packages; it is found by a probe run as the sandbox user, which must
-import the grader's own ``contractive_mpc`` (not another copy).
+world-writable folders is deleted (:mod:`~contractive_mpc.grader.scrub`; in its own view it
+could write there only into its private copies). The interpreter is found by a probe run as
+the sandbox user, which must import numpy and the grader's own ``contractive_mpc`` (not
+another copy): in bubblewrap's view, the grader's own interpreter and venv, bound read-only at
+their paths through new ``0755`` folders (so a venv in ``/root`` or a ``0700`` home folder
+works); without the view, ``sys.executable`` if the sandbox user can reach it, else an
+interpreter of the same ``major.minor`` that it can (e.g. ``/usr/bin/python3.11``) with the
+grader's site-packages; none of them: refused, as above.
 
 When the grader does not run as root
 ------------------------------------
 The child runs as the grader's own user. Still in force: the separate process, the limits,
 the private copy, the token channel, the import hook, the audit hook (which refuses to open
-the key), and the fact that scores are computed in the grader's process. Not in force: file
-permissions (``ctypes`` can read the key past the audit hook), the network namespace, the
-cleanup of leftovers; the submission can write wherever the grader's user can, and a
-process it detaches with ``setsid`` escapes the process-group kill. Grade untrusted work as
-root, or in a container that gives the same separation.
+the key), and the fact that scores are computed in the grader's process; where the kernel
+allows unprivileged user namespaces, also bubblewrap's view (the key, the other files of the
+grader's user and its processes out of sight; the network blocked). Not in force: the
+cleanup of leftovers, and without the view, file permissions (``ctypes`` can read the key
+past the audit hook), the network namespace; the submission can then write wherever the
+grader's user can, and a process it detaches with ``setsid`` escapes the process-group kill.
+Grade untrusted work as root, or in a container that gives the same separation.
 """
 
 from __future__ import annotations
@@ -70,7 +88,8 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import GraderUsageError
+from . import bwrap
+from .errors import GraderUsageError, SandboxUnavailableError
 from .intake import Submission
 from .launcher import launcher_command, network_isolation
 from .public import SANDBOX_ENV
@@ -112,7 +131,11 @@ class SandboxConfig:
         Interpreter of the child; found automatically when None.
     block_network : bool
         Give the child a network namespace of its own when the machine allows it (root, and
-        ``unshare`` permitted); the results say whether it did.
+        ``unshare`` permitted; or bubblewrap's, see ``view``); the results say whether it did.
+    view : bool
+        Give the child its own mount, PID, IPC and UTS namespaces (:mod:`~contractive_mpc.grader.bwrap`:
+        it sees only the interpreter, its packages and its private copy) when bubblewrap is
+        installed and the machine allows namespaces; the results say whether it did.
     scrub : bool
         After the run, delete what a fresh sandbox uid left in the world-writable folders
         (:mod:`contractive_mpc.grader.scrub`).
@@ -130,6 +153,7 @@ class SandboxConfig:
     python: str | None = None
     block_network: bool = True
     scrub: bool = True
+    view: bool = True
 
     def __post_init__(self):
         def positive(name, value, kind=(int, float)):
@@ -184,6 +208,8 @@ class SandboxRun:
         ``os.closerange``, and never reached the harness's next message).
     network : str
         Whether the network was blocked, in words.
+    view : str
+        What the child could see of the machine (its own mount and PID namespaces, or why not), in words.
     scrubbed : list of str
         What the sandbox user left in world-writable folders and was deleted afterwards.
     scrub_errors : list of str
@@ -201,6 +227,7 @@ class SandboxRun:
     overflow: bool = False
     channel_closed: bool = False
     network: str = ""
+    view: str = ""
     scrubbed: list[str] = field(default_factory=list)
     scrub_errors: list[str] = field(default_factory=list)
 
@@ -283,8 +310,8 @@ def package_dir() -> str:
     return os.path.realpath(os.path.dirname(contractive_mpc.__file__))
 
 
-@lru_cache(maxsize=4)
-def sandbox_python(drop: bool, dirs: tuple[str, ...]) -> str | None:
+@lru_cache(maxsize=8)
+def sandbox_python(drop: bool, dirs: tuple[str, ...], hidden: tuple[str, ...] | None = None) -> str | None:
     """An interpreter the sandbox user can run with the grader's packages, or None.
 
     Parameters
@@ -293,33 +320,157 @@ def sandbox_python(drop: bool, dirs: tuple[str, ...]) -> str | None:
         Whether the child runs as an unprivileged user (then it is probed as one).
     dirs : tuple of str
         The grader's site-packages folders.
+    hidden : tuple of str or None
+        With the view of :mod:`~contractive_mpc.grader.bwrap` (paths it must not show): the
+        probe runs inside that view, where the grader's own interpreter is bound at a path the
+        sandbox user can traverse. None: without the view.
 
     Returns
     -------
     str or None
-        ``sys.executable`` when usable, else another interpreter of the same version; usable
-        means that, run as a sandbox user with ``dirs``, it imports numpy and the grader's own
-        ``contractive_mpc`` (:func:`package_dir`).
+        ``sys.executable`` when usable, else (without the view) another interpreter of the same
+        version; usable means that, run as a sandbox user with ``dirs``, it imports numpy and
+        the grader's own ``contractive_mpc`` (:func:`package_dir`).
     """
-    if not drop:
+    if not drop and hidden is None:
         return sys.executable
     version = "{}.{}".format(*sys.version_info[:2])
-    candidates = [sys.executable, os.path.realpath(sys.executable), shutil.which(f"python{version}"),
-                  f"/usr/bin/python{version}", f"/usr/local/bin/python{version}"]
-    uid = _fresh_uid()
-    with tempfile.TemporaryDirectory(prefix="cmpc-probe-") as home:
-        os.chmod(home, 0o711)
+    candidates = [sys.executable]
+    if hidden is None:
+        candidates += [os.path.realpath(sys.executable), shutil.which(f"python{version}"),
+                       f"/usr/bin/python{version}", f"/usr/local/bin/python{version}"]
+    uid = _fresh_uid() if drop else None
+    with tempfile.TemporaryDirectory(prefix="cmpc-probe-") as root:
+        work, home = Path(root) / "work", Path(root) / "home"
+        work.mkdir()
+        home.mkdir()
+        if drop:
+            os.chmod(root, 0o711)
+            for q in (work, home):
+                os.chown(q, uid, uid)
         for exe in dict.fromkeys(c for c in candidates if c and os.path.isfile(c)):
+            probe = [exe, "-I", "-S", "-B", "-c", _PROBE, *dirs]
+            fds: tuple[int, ...] = ()
+            kwargs: dict = {"user": uid, "group": uid, "extra_groups": []} if drop else {}
+            if hidden is not None:
+                inner = launcher_command(sys.executable, uid, False, probe) if drop else probe
+                options = bwrap.arguments(bwrap.read_only_paths(exe, dirs, package_dir(), hidden), str(work),
+                                          str(home), net=False, tmp_bytes=1 << 20)
+                probe, fd = bwrap.wrap(bwrap.bwrap_path() or "bwrap", options, inner)
+                fds, kwargs = (fd,), {}
             try:
-                r = subprocess.run([exe, "-I", "-S", "-B", "-c", _PROBE, *dirs], cwd="/", env=_minimal_env(Path(home)),
-                                   user=uid, group=uid, extra_groups=[], capture_output=True, text=True, timeout=60)
+                r = subprocess.run(probe, cwd=work, env=_minimal_env(Path(bwrap.HOME if hidden is not None else home)),
+                                   pass_fds=fds, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60,
+                                   **kwargs)
             except (OSError, subprocess.SubprocessError):
                 continue
+            finally:
+                for fd in fds:
+                    os.close(fd)
             # The same Python and the grader's own package (an unreachable checkout would let the
             # child import another copy, say the one of an editable install, and grade with it).
             if r.returncode == 0 and r.stdout.split() == [version, package_dir()]:
                 return exe
     return None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How a run is isolated on this machine (worked out once per configuration).
+
+    Attributes
+    ----------
+    drop : bool
+        The child runs as a fresh unprivileged user.
+    python : str
+        Its interpreter.
+    view : bool
+        It has the view of :mod:`~contractive_mpc.grader.bwrap` (own mount and PID namespaces).
+    view_why : str
+        Why not, when it has not (empty otherwise).
+    net : bool
+        It has a network namespace of its own.
+    network : str
+        Whether the network is blocked, in words.
+    """
+
+    drop: bool
+    python: str
+    view: bool
+    view_why: str
+    net: bool
+    network: str
+
+
+#: What the grader says when it would have to run a submission as root (it never does).
+NO_SANDBOX_USER = (
+    "refusing to grade: the grader runs as root and no interpreter with its packages can be run by an "
+    "unprivileged user, so the submission would run as root. Either install bubblewrap (Debian/Ubuntu: "
+    "apt-get install bubblewrap; the sandbox then shows the grader's own venv read-only to the sandbox user), "
+    "or put the venv where every user can reach it (each folder on the way o+x, e.g. python3 -m venv "
+    "/opt/contractive-mpc-venv, not inside /root or a 0700 home folder; docs/instructor.md, 'Where the venv "
+    "goes')")
+
+
+def plan(config: SandboxConfig | None = None, hidden: tuple[str, ...] = ()) -> Plan:
+    """How a run with ``config`` is isolated here; raises instead of running untrusted code as root.
+
+    Parameters
+    ----------
+    config : SandboxConfig, optional
+        Limits and isolation.
+    hidden : tuple of str, optional
+        Paths the child must never see (the answer key).
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    contractive_mpc.grader.errors.SandboxUnavailableError
+        If the grader is root, the child is to run as another user, and no interpreter with
+        the grader's packages is usable by that user (:data:`NO_SANDBOX_USER` says what to do).
+    """
+    config = SandboxConfig() if config is None else config
+    return _plan(config.drop_privileges, config.python, config.view, config.block_network,
+                 tuple(os.path.realpath(h) for h in hidden))
+
+
+@lru_cache(maxsize=16)
+def _plan(drop_privileges, python, want_view, block_network, hidden) -> Plan:
+    is_root = hasattr(os, "geteuid") and os.geteuid() == 0
+    drop = is_root if drop_privileges is None else bool(drop_privileges and is_root)
+    dirs = tuple(site_dirs())
+    view, view_why = False, "not asked for (view=False)"
+    if want_view:
+        view, view_why = bwrap.available(sys.executable, dirs, package_dir(), hidden, bool(block_network))
+        if view and python is None:
+            found = sandbox_python(drop, dirs, hidden)
+            if found is None:
+                view, view_why = False, ("in bubblewrap's view the sandbox user could not import numpy and the "
+                                         "grader's contractive_mpc")
+            python = found or python
+    if view and python is None:
+        python = sys.executable
+    if not view:
+        python = python or sandbox_python(drop, dirs)
+    if python is None:
+        raise SandboxUnavailableError(NO_SANDBOX_USER + f" (own mount namespace: no, {view_why})")
+    if view:
+        net, net_why = bool(block_network), ""
+    elif block_network and is_root:
+        net, net_why = network_isolation()
+    else:
+        net, net_why = False, ""
+    if not block_network:
+        network = "network not blocked (block_network=False)"
+    elif net:
+        network = ("network blocked (a network namespace of its own, " +
+                   ("only its own loopback)" if view else "loopback down)"))
+    else:
+        network = "network not blocked: " + (net_why or "the grader is not root")
+    return Plan(drop, python, view, "" if view else view_why, net, network)
 
 
 def _traversable(path: str) -> bool:
@@ -383,72 +534,89 @@ def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | No
     """
     config = SandboxConfig() if config is None else config
     is_root = hasattr(os, "geteuid") and os.geteuid() == 0
-    drop = is_root if config.drop_privileges is None else bool(config.drop_privileges and is_root)
     dirs = tuple(site_dirs())
-    python = config.python or sandbox_python(drop, dirs)
-    notes = []
-    if python is None:  # no interpreter the unprivileged user can run: keep the other protections
-        notes.append("no interpreter with the grader's packages is usable by an unprivileged user (are the "
-                     "folders of the interpreter, its site-packages and the package o+x?), so it ran as the "
-                     "grader's user")
-        drop, python = False, sys.executable
+    own_package = package_dir()
+    # What the child must never see: the key (the package's own folder is blocked by the audit
+    # hook only, after the harness has loaded it).
+    hidden = tuple(b for b in job.get("blocked", ()) if os.path.realpath(b) != own_package)
+    p = plan(config, hidden)
+    drop, python = p.drop, p.python
     uid = (config.uid if config.uid is not None else _fresh_uid()) if drop else None
     # Every process of a fresh uid is ours to kill, and its files ours to delete; a configured
     # uid (say 65534) may be shared with others.
     own_uid = uid if drop and config.uid is None else None
-    net_ok, net_why = network_isolation() if config.block_network and is_root else (False, "")
-    if not config.block_network:
-        network = "network not blocked (block_network=False)"
-    elif net_ok:
-        network = "network blocked (a network namespace of its own, loopback down)"
-    else:
-        network = "network not blocked: " + (net_why or "the grader is not root")
     token = secrets.token_hex(16)
-    base = _sandbox_base() if drop else tempfile.gettempdir()
+    # Inside the view the run's folders are bound at fixed paths, so the host's folders on the way
+    # need not let the sandbox user through.
+    base = _sandbox_base() if drop and not p.view else tempfile.gettempdir()
     root = Path(tempfile.mkdtemp(prefix="cmpc-grade-", dir=base))
     proc = None
     run = SandboxRun()
+    fds: list[int] = []
     try:
-        os.chmod(root, 0o711)
+        os.chmod(root, 0o700 if p.view else 0o711)
         work, home = root / "work", root / "home"
         work.mkdir(mode=0o700)
         home.mkdir(mode=0o700)
+        if p.view:  # bwrap changes into WORK as a root without capabilities; nobody else reaches root/
+            os.chmod(work, 0o711)
         name = _safe_name(submission.name)
         _write_private(work / name, submission.data)
         if drop:
-            for p in (work, home, work / name):
-                os.chown(p, uid, uid, follow_symlinks=False)
-        full_job = dict(job, token=token, submission=name, site_dirs=list(dirs), package_dir=package_dir(),
+            for q in (work, home, work / name):
+                os.chown(q, uid, uid, follow_symlinks=False)
+        full_job = dict(job, token=token, submission=name, site_dirs=list(dirs), package_dir=own_package,
                         limits=dict(config.limits(), processes=config.processes if drop else 0))
         r_chan, w_chan = os.pipe()
+        fds.append(w_chan)
         harness = [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)]
-        if is_root and (drop or net_ok):
+        kwargs: dict = {}
+        if p.view:
+            # bwrap makes the namespaces as root; the launcher inside drops to the sandbox user.
+            inner = launcher_command(sys.executable, uid, False, harness) if is_root else harness
+            options = bwrap.arguments(bwrap.read_only_paths(python, dirs, own_package, hidden), str(work), str(home),
+                                      net=p.net, tmp_bytes=config.file_mb * 2**20)
+            command, args_fd = bwrap.wrap(bwrap.bwrap_path() or "bwrap", options, inner)
+            fds.append(args_fd)
+            env = _minimal_env(Path(bwrap.HOME))
+        elif is_root and (drop or p.net):
             # The launcher drops to the sandbox user itself, after unshare (which needs root).
-            command, kwargs = launcher_command(sys.executable, uid if drop else None, net_ok, harness), {}
+            command, env = launcher_command(sys.executable, uid, p.net, harness), _minimal_env(home)
             if drop:
                 kwargs = {"extra_groups": []}
         else:
-            command = harness
+            command, env = harness, _minimal_env(home)
             kwargs = {"user": uid, "group": uid, "extra_groups": []} if drop else {}
         # The time limit counts from here: probing interpreters and preparing the folder are the grader's.
         start = time.monotonic()
         try:
             proc = subprocess.Popen(
                 command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=work,
-                env=_minimal_env(home), pass_fds=(w_chan,), start_new_session=True, close_fds=True, **kwargs)
+                env=env, pass_fds=tuple(fds), start_new_session=True, close_fds=True, **kwargs)
         except BaseException:
             os.close(r_chan)
             raise
         finally:
-            os.close(w_chan)
-        run = _pump(proc, r_chan, json.dumps(full_job).encode("utf-8"), token, config, start, own_uid)
+            for fd in fds:
+                os.close(fd)
+            fds = []
+        run = _pump(proc, r_chan, json.dumps(full_job).encode("utf-8"), token, config, start, own_uid,
+                    uid if p.view and drop else None)
+        if p.view:
+            run.returncode = bwrap.returncode(run.returncode)
         who = (f"as the unprivileged user {uid}" if drop else
                "as the grader's own user" + ("" if is_root else " (the grader is not root)"))
-        run.network = network
-        run.isolation = (f"separate process {who}; {network}; limits: {config.timeout:g} s wall time, "
-                         f"{config.memory_mb} MiB address space" + "".join(f"; {n}" for n in notes))
+        run.network = p.network
+        run.view = ("own mount and PID namespaces (bubblewrap): sees only the interpreter, its packages and its "
+                    "private copy; /tmp, /var/tmp, /dev/shm private and empty" if p.view else
+                    "no mount or PID namespace of its own (sees the machine's files and processes as its user "
+                    "may): " + p.view_why)
+        run.isolation = (f"separate process {who}; {run.view}; {p.network}; limits: {config.timeout:g} s wall "
+                         f"time, {config.memory_mb} MiB address space")
         return run
     finally:
+        for fd in fds:
+            os.close(fd)
         if proc is not None:
             _kill_all(proc, own_uid)
         _remove(root)
@@ -471,9 +639,54 @@ def _kill_all(proc: subprocess.Popen, uid: int | None) -> None:
         pass
 
 
+class _PipeWatch:
+    """Whether the sandbox user's processes still hold the write ends of the grader's pipes.
+
+    bwrap keeps its own copies of the descriptors it passes on (its monitor and its pid 1 run
+    as root until the end), so a pipe the submission closes (``os.closerange``) never reads
+    as end-of-file while the child lives. This looks instead at the descriptors of the live
+    processes of the sandbox user (``/proc/PID/fd``, readable by the root grader): a pipe that
+    one of them held and none holds any more is closed, as far as the grader is concerned.
+    """
+
+    def __init__(self, uid: int, fds: tuple[int, ...]):
+        self.uid = uid
+        self.inodes = {fd: os.fstat(fd).st_ino for fd in fds}
+        self.seen: set[int] = set()
+        self.next = 0.0
+
+    def released(self) -> set[int]:
+        """The pipes (read ends) whose write end a process of the user held, and none holds now."""
+        now = time.monotonic()
+        if now < self.next:
+            return set()
+        self.next = now + 0.5
+        pids = _running_uids().get(self.uid, [])
+        if not pids:  # not started yet, or gone: the exit status tells
+            return set()
+        held = set()
+        for pid in pids:
+            try:
+                names = os.listdir(f"/proc/{pid}/fd")
+            except OSError:
+                continue
+            for name in names:
+                try:
+                    link = os.readlink(f"/proc/{pid}/fd/{name}")
+                except OSError:
+                    continue
+                if link.startswith("pipe:["):
+                    held.add(int(link[6:-1]))
+        self.seen |= {fd for fd, ino in self.inodes.items() if ino in held}
+        return {fd for fd in self.seen if self.inodes[fd] not in held}
+
+
 def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfig, start: float,
-          uid: int | None) -> SandboxRun:
-    """Feed stdin, read output and channel until the child is gone or the deadline passes."""
+          uid: int | None, watch_uid: int | None = None) -> SandboxRun:
+    """Feed stdin, read output and channel until the child is gone or the deadline passes.
+
+    ``watch_uid``: the sandbox user, when bwrap holds copies of the pipes (see :class:`_PipeWatch`).
+    """
     run = SandboxRun()
     head, tail = bytearray(), bytearray()
     tail_keep = max(config.output_bytes // 4, 1024)
@@ -489,6 +702,24 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
     deadline = start + config.timeout
     exited_at = None
     chan_closed_alive = False
+    watch = _PipeWatch(watch_uid, (stdout_fd, r_chan)) if watch_uid is not None else None
+
+    def take(what: str, chunk: bytes) -> None:
+        nonlocal head, tail, chan
+        if what == "out":
+            run.output_bytes += len(chunk)
+            room = config.output_bytes - len(head)
+            if room > 0:
+                head += chunk[:room]
+                chunk = chunk[room:]
+            if chunk:
+                tail += chunk
+                del tail[:-tail_keep]
+        elif len(chan) + len(chunk) <= config.answer_bytes:
+            chan += chunk
+        else:
+            run.overflow = True
+
     while sel.get_map():
         now = time.monotonic()
         if now >= deadline:
@@ -518,19 +749,17 @@ def _pump(proc, r_chan: int, stdin_data: bytes, token: str, config: SandboxConfi
                 if key.data == "chan" and proc.poll() is None:
                     chan_closed_alive = True  # closed under a running child (or one that is exiting)
                 continue
-            if key.data == "out":
-                run.output_bytes += len(chunk)
-                room = config.output_bytes - len(head)
-                if room > 0:
-                    head += chunk[:room]
-                    chunk = chunk[room:]
-                if chunk:
-                    tail += chunk
-                    del tail[:-tail_keep]
-            elif len(chan) + len(chunk) <= config.answer_bytes:
-                chan += chunk
-            else:
-                run.overflow = True
+            take(key.data, chunk)
+        if watch is not None and proc.poll() is None:
+            for fd in watch.released() & set(sel.get_map()):
+                what = sel.get_key(fd).data
+                sink = bytearray()
+                _drain(fd, sink, config.answer_bytes + (1 << 16))
+                if sink:
+                    take(what, bytes(sink))
+                sel.unregister(fd)
+                if what == "chan":
+                    chan_closed_alive = True
         if exited_at is None and proc.poll() is not None:
             exited_at = time.monotonic()
             _kill_all(proc, uid)  # nothing the submission started may keep the pipes (or anything) open
