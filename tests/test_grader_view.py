@@ -41,6 +41,13 @@ def view_or_skip() -> None:
         pytest.skip(f"no mount namespace for the sandbox here: {why}")
 
 
+def way_to_the_grader(folder: str) -> set[str]:
+    """What the view shows in ``folder``: nothing, but the way to the grader's own folders when they lie in it."""
+    bound = bwrap.read_only_paths(sys.executable, tuple(sandbox.site_dirs()), sandbox.package_dir(),
+                                  (str(AnswerKey.locate().root),))
+    return {Path(p).relative_to(folder).parts[0] for p in bound if p.startswith(folder + "/")}
+
+
 def attack(where: str) -> str:
     return ATTACK.read_text().replace("__WHERE__", where)
 
@@ -94,7 +101,8 @@ def test_copies_of_the_key_and_solved_notebooks_on_the_machine_are_out_of_sight(
     assert res["score"] == 0.0 and "USED 0 files" in out, out
     assert "own mount and PID namespaces (bubblewrap)" in res["extra_data"]["view"]
     for folder in ("/tmp", "/var/tmp", "/dev/shm"):  # private and empty
-        assert f"SEES {folder} : []" in out, out
+        listing = json.loads(out.split(f"SEES {folder} : ")[1].splitlines()[0].replace("'", '"'))
+        assert set(listing) <= way_to_the_grader(folder), (folder, listing)
     seen = json.loads(out.split("SEES / : ")[1].splitlines()[0].replace("'", '"'))
     assert "home" not in seen and "srv" not in seen and "grading" in seen, seen
 

@@ -12,7 +12,9 @@ starts as ``bwrap --args FD`` and sees only this:
   without anything else of that home folder being visible;
 * :data:`WORK` (the private copy of the submission) and :data:`HOME` (``HOME``, ``TMPDIR``),
   the run's two folders, writable;
-* ``/tmp``, ``/var/tmp`` and ``/dev/shm``: private, empty, size-capped memory file systems;
+* ``/tmp``, ``/var/tmp`` and ``/dev/shm``: private, empty, size-capped memory file systems
+  (when the grader's own venv or package lies below one of them, as in a test's checkout, the
+  way to it is there too, read-only);
   ``/dev``: a minimal one (null, zero, random, ...); ``/proc``: its own PID namespace's.
 
 Nothing else: no ``/home``, ``/root``, ``/work``, ``/srv``, ``/run``, ``/sys``, no other
