@@ -691,14 +691,16 @@ def test_no_process_of_the_sandbox_user_survives_the_run(sandboxed):
 def test_without_a_separate_user_only_the_audit_hook_keeps_the_key_closed(tmp_path):
     """The documented limit of a grader that is not root: file permissions do not protect the key.
 
-    The key is readable by the child then (LISTED), but the audit hook refuses to open its
+    The key is readable by the child then (LISTED; without bubblewrap's view, which would not
+    show it), but the audit hook refuses to open its
     files, and the import hook refuses the grader's modules; what is left is ctypes, which
     the hook cannot stop (the instructor guide says so; it is flagged for review).
     """
     assignment, text = adversarial_source("read_solution")
     sub = tmp_path / "read_solution.py"
     sub.write_text(text)
-    res = grade_submission(sub, assignment, config=SandboxConfig(drop_privileges=False, memory_mb=1024))
+    # Without bubblewrap's view too (view=False): in it, the key is not even there to be listed.
+    res = grade_submission(sub, assignment, config=SandboxConfig(drop_privileges=False, view=False, memory_mb=1024))
     assert "as the grader's own user" in res["extra_data"]["isolation"]
     assert "LISTED" in res["output"]  # file permissions would let it read
     assert "READ" not in res["output"] and res["score"] == 0.0  # the audit hook does not
