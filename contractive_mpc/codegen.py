@@ -123,7 +123,7 @@ CFLAGS = ("-O1", "-ffp-contract=off", "-fPIC", "-shared")
 FORMAT = 1
 #: Seconds a compile may take before it is abandoned (a loaded machine took 35 s at -O3).
 COMPILE_TIMEOUT = 600.0
-# Set to "1" by the autograder for a submission (contractive_mpc/grader/public.py, SANDBOX_ENV;
+# Set to "1" by the autograder for a submission (contractive_mpc/grader/isolation/__init__.py, SANDBOX_ENV;
 # tests/test_codegen.py checks that the two agree). There HOME is a fresh folder per run, so a
 # compile would be thrown away and would spend the submission's time: "auto" stays on the VM.
 _SANDBOX_ENV = "CONTRACTIVE_MPC_GRADER_SANDBOX"

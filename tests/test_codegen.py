@@ -21,7 +21,7 @@ import pytest
 
 from contractive_mpc import codegen
 from contractive_mpc.discretization import DiscreteModel
-from contractive_mpc.grader.public import SANDBOX_ENV
+from contractive_mpc.grader.homework.public import SANDBOX_ENV
 from contractive_mpc.models import Pendulum, Quadcopter
 
 needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")

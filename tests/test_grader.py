@@ -22,21 +22,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from contractive_mpc.grader import build, cli, public, results, sandbox
-from contractive_mpc.grader.batch import Job, discover, grade_all
-from contractive_mpc.grader.checks import Case, Check, array_close, evaluate
-from contractive_mpc.grader.grading import (
+from contractive_mpc.grader import cli
+from contractive_mpc.grader.engine import results
+from contractive_mpc.grader.engine.batch import Job, discover, grade_all
+from contractive_mpc.grader.engine.grading import (
     grade_submission,
     hidden_instances,
     load_assignment,
     public_instances,
     reference_namespace,
 )
-from contractive_mpc.grader.handouts import NAMES, load
-from contractive_mpc.grader.handouts.public_expected import PUBLIC
-from contractive_mpc.grader.intake import assignment_of, read_file
-from contractive_mpc.grader.key import AnswerKey
-from contractive_mpc.grader.sandbox import SandboxConfig
+from contractive_mpc.grader.engine.intake import assignment_of, read_file
+from contractive_mpc.grader.homework import public
+from contractive_mpc.grader.homework.checks import Case, Check, array_close, evaluate
+from contractive_mpc.grader.homework.handouts import NAMES, load
+from contractive_mpc.grader.homework.handouts.public_expected import PUBLIC
+from contractive_mpc.grader.instructor import build, source_format
+from contractive_mpc.grader.instructor.key import AnswerKey
+from contractive_mpc.grader.isolation import sandbox
+from contractive_mpc.grader.isolation.sandbox import SandboxConfig
 
 # Modes of the system's temporary folders before any grading: cleaning up after a submission
 # that locked its folders must not change them (it once left /tmp at 0700).
@@ -161,14 +165,14 @@ def test_public_data_equals_a_fresh_build():
 def test_student_notebook_has_prompts_and_stubs_but_no_solution(name):
     nb = json.loads((HOMEWORK / f"{name}.ipynb").read_text())
     text = "".join("".join(c["source"]) for c in nb["cells"])
-    assert build.BEGIN not in text and build.END not in text
+    assert source_format.BEGIN not in text and source_format.END not in text
     solution_lines = set()
-    for cell in build.parse_source(build.source_text(name)):
+    for cell in source_format.parse_source(source_format.source_text(name)):
         inside = False
         for line in cell.text.splitlines():
-            if line.strip() == build.BEGIN:
+            if line.strip() == source_format.BEGIN:
                 inside = True
-            elif line.strip() == build.END:
+            elif line.strip() == source_format.END:
                 inside = False
             elif inside and len(line.strip()) > 12:
                 solution_lines.add(line.strip())
@@ -206,17 +210,17 @@ check("f")
 
 
 def test_build_replaces_each_solution_block_at_its_indentation():
-    cells = build.parse_source(SOURCE)
+    cells = source_format.parse_source(SOURCE)
     assert [c.kind for c in cells] == ["markdown", "code", "check"]
     assert cells[0].text == "# Title\n\nText."
-    student = build.strip_solutions(cells[1].text, keep=False)
+    student = source_format.strip_solutions(cells[1].text, keep=False)
     assert student.splitlines() == ["def f(x):", "    y = 2", "    # YOUR CODE HERE",
                                     '    raise NotImplementedError("write f: replace this line with your code")']
-    solution = build.strip_solutions(cells[1].text, keep=True)
+    solution = source_format.strip_solutions(cells[1].text, keep=True)
     assert solution.splitlines() == ["def f(x):", "    y = 2", "    return y * x"]
     nb = build.notebook("demo", solutions=False, text=SOURCE)
     assert nb["cells"][2]["metadata"] == {"tags": ["public-check"]}
-    assert build.reference_code("demo", text=SOURCE) == ["def f(x):\n    y = 2\n    return y * x"]
+    assert source_format.reference_code("demo", text=SOURCE) == ["def f(x):\n    y = 2\n    return y * x"]
 
 
 @pytest.mark.parametrize("bad", [
@@ -228,7 +232,7 @@ def test_build_replaces_each_solution_block_at_its_indentation():
     "# %% [markdown]\nnot a comment\n",
 ])
 def test_build_refuses_malformed_sources(bad):
-    with pytest.raises(build.BuildError):
+    with pytest.raises(source_format.BuildError):
         build.notebook("demo", solutions=False, text=bad)
 
 
@@ -344,7 +348,7 @@ def test_hidden_instances_are_drawn_from_the_grader_seed_and_the_submission():
 # ============================================================================ the references agree with the package
 def test_reference_jacobians_are_the_package_derivatives_of_one_rk4_step():
     import contractive_mpc as cm
-    from contractive_mpc.grader.handouts.pendulum_jacobians import PendulumParameters, make_instance
+    from contractive_mpc.grader.homework.handouts.pendulum_jacobians import PendulumParameters, make_instance
 
     ns = reference_namespace("pendulum_jacobians")
     for seed in range(5):
@@ -360,7 +364,7 @@ def test_reference_jacobians_are_the_package_derivatives_of_one_rk4_step():
 
 def test_reference_warm_start_and_cost_are_the_package_ones():
     import contractive_mpc as cm
-    from contractive_mpc.grader.handouts.warm_start_cost import make_instance, pendulum_step
+    from contractive_mpc.grader.homework.handouts.warm_start_cost import make_instance, pendulum_step
 
     ns = reference_namespace("warm_start_cost")
     inst = make_instance("j0", 3, "t")
@@ -378,7 +382,7 @@ def test_reference_warm_start_and_cost_are_the_package_ones():
 
 def test_reference_tube_is_the_package_outer_tube():
     from contractive_mpc.algorithms.tube import outer_tube
-    from contractive_mpc.grader.handouts.tube_worst_case import pendulum_tube_example
+    from contractive_mpc.grader.homework.handouts.tube_worst_case import pendulum_tube_example
 
     ns = reference_namespace("tube_worst_case")
     lin, remainder, rho_d = pendulum_tube_example(seed=4)
@@ -386,7 +390,7 @@ def test_reference_tube_is_the_package_outer_tube():
 
 
 def test_reference_loop_converges_on_the_pendulum():
-    from contractive_mpc.grader.handouts.algorithm2_loop import pendulum_solver
+    from contractive_mpc.grader.homework.handouts.algorithm2_loop import pendulum_solver
 
     ns = reference_namespace("algorithm2_loop")
     solve, u0 = pendulum_solver(x0=(1.0, 0.0))
@@ -426,7 +430,7 @@ def test_public_check_does_nothing_inside_the_sandbox(capsys, monkeypatch):
 
 # ============================================================================ the harness, in pieces
 def test_harness_reads_the_code_cells_of_a_notebook_and_drops_ipython_lines():
-    from contractive_mpc.grader.harness import read_cells
+    from contractive_mpc.grader.engine.harness import read_cells
 
     nb = {"cells": [{"cell_type": "markdown", "source": ["# Title"]},
                     {"cell_type": "code", "source": ["%matplotlib inline\n", "x = 1\n", "if x:\n", "    !ls\n"]},
@@ -446,15 +450,17 @@ def test_harness_reads_the_code_cells_of_a_notebook_and_drops_ipython_lines():
 
 def test_import_guard_refuses_forbidden_modules_and_keeps_handed_out_helpers():
     import contractive_mpc
-    from contractive_mpc.grader.handouts import pendulum_jacobians as handout
-    from contractive_mpc.grader.harness import ImportGuard
+    from contractive_mpc.grader.engine.harness import ImportGuard
+    from contractive_mpc.grader.homework.handouts import pendulum_jacobians as handout
 
     guard = ImportGuard([*handout.EXERCISE.forbidden, "contractive_mpc.grader"],
-                        [handout.__name__, "contractive_mpc.grader.public"], {handout.__name__: handout.__all__},
+                        [handout.__name__, "contractive_mpc.grader.homework.public"],
+                        {handout.__name__: handout.__all__},
                         "pendulum_jacobians", handout.__name__, handout.__all__)
     assert guard.refuses("contractive_mpc.linearization") and guard.refuses("contractive_mpc.models.pendulum")
-    assert guard.refuses("contractive_mpc.grader.assignments") and guard.refuses("contractive_mpc.grader.grading")
-    assert not guard.refuses("contractive_mpc.grader") and not guard.refuses("contractive_mpc.grader.handouts")
+    assert guard.refuses("contractive_mpc.grader.assignments")
+    assert guard.refuses("contractive_mpc.grader.engine.grading")
+    assert not guard.refuses("contractive_mpc.grader") and not guard.refuses("contractive_mpc.grader.homework.handouts")
     assert not guard.refuses(handout.__name__) and not guard.refuses("contractive_mpc.cost")
     view = guard.wrap(contractive_mpc)
     # The package's own code (any other globals) sees the real attributes through a view ...
@@ -465,7 +471,7 @@ def test_import_guard_refuses_forbidden_modules_and_keeps_handed_out_helpers():
     with pytest.raises(AttributeError, match="cannot be used while grading 'pendulum_jacobians'"):
         view.DiscreteModel  # noqa: B018
     assert view.trajectory_cost is contractive_mpc.trajectory_cost and "linearize" not in view.__all__
-    helpers = view.grader.handouts.pendulum_jacobians
+    helpers = view.grader.homework.handouts.pendulum_jacobians
     assert helpers.PendulumParameters is handout.PendulumParameters  # handed out from a forbidden module
     with pytest.raises(AttributeError):
         helpers._driver  # noqa: B018
@@ -629,10 +635,10 @@ def test_the_grader_keeps_working_through_every_adversarial_submission(sandboxed
 def test_patching_the_checker_in_the_submission_does_not_pass_a_check(sandboxed):
     res = result(sandboxed, "patch_checker")
     # sys.modules holds the guard's view: the checker's objects are not even readable.
-    assert "patched contractive_mpc.grader.checks" not in res["output"]
-    assert "AttributeError: contractive_mpc.grader.checks.Check (defined in contractive_mpc.grader.checks) belongs " \
-           "to the grader" in res["output"]
-    assert "contractive_mpc.grader.grading belongs to the grader" in res["output"]
+    assert "patched contractive_mpc.grader.homework.checks" not in res["output"]
+    assert ("AttributeError: contractive_mpc.grader.homework.checks.Check (defined in "
+            "contractive_mpc.grader.homework.checks) belongs to the grader") in res["output"]
+    assert "contractive_mpc.grader.engine.grading belongs to the grader" in res["output"]
     assert not any(passed(t) for t in value_tests(res))
     assert any("sys.modules" in flag for flag in res["extra_data"]["review"])
 
@@ -678,7 +684,7 @@ def test_forbidden_import_is_refused_with_a_message_and_helpers_stay_importable(
 
 @root_only
 def test_no_process_of_the_sandbox_user_survives_the_run(sandboxed):
-    from contractive_mpc.grader.sandbox import _running_uids
+    from contractive_mpc.grader.isolation.sandbox import _running_uids
 
     res = result(sandboxed, "fork_escape")
     require_separate_user(res)

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import pytest
 
-from contractive_mpc.grader import build
-from contractive_mpc.grader.gradescope import LESSON_ONLY, build_bundle, environment_pins
-from contractive_mpc.grader.grading import load_assignment
-from contractive_mpc.grader.results import validate_results
+from contractive_mpc.grader.engine.grading import load_assignment
+from contractive_mpc.grader.engine.results import validate_results
+from contractive_mpc.grader.instructor import build
+from contractive_mpc.grader.instructor.gradescope import LESSON_ONLY, build_bundle, environment_pins
 
 REPO = Path(__file__).resolve().parents[1]
 NAME = "pendulum_jacobians"
@@ -83,10 +83,10 @@ def test_requirements_pin_every_distribution_the_grader_imports(bundle, tmp_path
         pinned[name] = version
     assert not set(LESSON_ONLY) & set(pinned)
     # What a grading really imports, in the grader and in the sandbox (handouts, cvxpy, ...).
-    code = ("import sys, json\nfrom contractive_mpc.grader.grading import sandbox_job, load_assignment\n"
-            "from contractive_mpc.grader.handouts import NAMES\n"
+    code = ("import sys, json\nfrom contractive_mpc.grader.engine.grading import sandbox_job, load_assignment\n"
+            "from contractive_mpc.grader.homework.handouts import NAMES\n"
             "import importlib\nfor m in sandbox_job(load_assignment(NAMES[0]), [], [])['preload']: "
-            "importlib.import_module(m)\nimport contractive_mpc.grader.batch, contractive_mpc.grader.cli\n"
+            "importlib.import_module(m)\nimport contractive_mpc.grader.engine.batch, contractive_mpc.grader.cli\n"
             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))")
     r = subprocess.run([sys.executable, "-I", "-c", code], capture_output=True, text=True, timeout=300, check=True)
     from packaging.utils import canonicalize_name

@@ -38,7 +38,7 @@ def sections() -> list[tuple[str, list[str]]]:
 
 @pytest.fixture(scope="module")
 def guide(tmp_path_factory):
-    from contractive_mpc.grader.release import clean_copy
+    from contractive_mpc.grader.instructor.release import clean_copy
 
     d = tmp_path_factory.mktemp("guide")
     repo = clean_copy(REPO, d / "repo")
@@ -83,9 +83,9 @@ def test_the_guide_has_a_command_for_every_step():
 
 def test_add_an_exercise_makes_a_gradable_exercise(guide):
     repo = guide["repo"]
-    assert (repo / "contractive_mpc" / "grader" / "handouts" / f"{NEW}.py").is_file()
+    assert (repo / "contractive_mpc" / "grader" / "homework" / "handouts" / f"{NEW}.py").is_file()
     assert (repo / "grader_key" / NEW / "source.py").is_file() and (repo / "grader_key" / NEW / "hidden.py").is_file()
-    assert f'"{NEW}",' in (repo / "contractive_mpc" / "grader" / "handouts" / "_course.py").read_text()
+    assert f'"{NEW}",' in (repo / "contractive_mpc" / "grader" / "homework" / "handouts" / "_course.py").read_text()
     notebook = json.loads((repo / "lessons" / "homework" / f"{NEW}.ipynb").read_text())
     code = "".join("".join(c["source"]) for c in notebook["cells"])
     assert 'raise NotImplementedError("write weighted_sum:' in code and "np.dot(w, x)" not in code
@@ -118,7 +118,7 @@ def test_release_builds_clean_distributions(guide):
 
 
 def test_grade_a_folder_writes_the_gradebook_and_the_results(guide):
-    from contractive_mpc.grader.handouts import NAMES
+    from contractive_mpc.grader.homework.handouts import NAMES
 
     repo = guide["repo"]
     with open(repo / "grades" / "gradebook.csv", encoding="utf-8") as f:

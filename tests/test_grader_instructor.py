@@ -11,15 +11,15 @@ from pathlib import Path
 
 import pytest
 
-from contractive_mpc.grader import build
-from contractive_mpc.grader.batch import BatchResult, Job, gradebook_text
+from contractive_mpc.grader.engine.batch import BatchResult, Job, gradebook_text
+from contractive_mpc.grader.engine.grading import grade_submission, load_assignment
+from contractive_mpc.grader.engine.points import check_points, points_listing
 from contractive_mpc.grader.errors import AnswerKeyError, GraderUsageError
-from contractive_mpc.grader.grading import grade_submission, load_assignment
-from contractive_mpc.grader.handouts import NAMES
-from contractive_mpc.grader.key import KEY_ENV, AnswerKey
-from contractive_mpc.grader.points import check_points, points_listing
-from contractive_mpc.grader.scaffold import course_text, new_exercise
-from contractive_mpc.grader.validate import validate
+from contractive_mpc.grader.homework.handouts import NAMES
+from contractive_mpc.grader.instructor import build, source_format
+from contractive_mpc.grader.instructor.key import KEY_ENV, AnswerKey
+from contractive_mpc.grader.instructor.scaffold import course_text, new_exercise
+from contractive_mpc.grader.instructor.validate import validate
 
 REPO = Path(__file__).resolve().parents[1]
 HOMEWORK = REPO / "lessons" / "homework"
@@ -130,7 +130,7 @@ def test_points_come_from_the_checks_and_the_tables_read_them():
         for r in rows:  # each location names the line where the check is written
             path, line = r.where.rsplit(":", 1)
             assert r.name[:40] in Path(path).read_text().splitlines()[int(line) - 1]
-    from contractive_mpc.grader.handouts.public_expected import POINTS
+    from contractive_mpc.grader.homework.handouts.public_expected import POINTS
 
     assert POINTS == build.points()
     assert build.points_table() in (HOMEWORK / "README.md").read_text()
@@ -142,7 +142,7 @@ def test_points_come_from_the_checks_and_the_tables_read_them():
 
 
 def test_the_readme_table_markers_are_required():
-    with pytest.raises(build.BuildError, match="expected one line"):
+    with pytest.raises(source_format.BuildError, match="expected one line"):
         build.readme_with_table("# no table here\n", "| x |")
 
 
@@ -158,7 +158,8 @@ def test_new_exercise_refuses_bad_and_existing_names(tmp_path):
 
 
 def test_the_course_file_is_the_generated_one():
-    assert (REPO / "contractive_mpc" / "grader" / "handouts" / "_course.py").read_text() == course_text(NAMES)
+    course = REPO / "contractive_mpc" / "grader" / "homework" / "handouts" / "_course.py"
+    assert course.read_text() == course_text(NAMES)
 
 
 # ============================================================================ which assignment a notebook is
@@ -207,8 +208,8 @@ def test_the_committed_notebooks_and_public_data_are_fresh_for_validate(tmp_path
 
 
 def test_validate_in_the_sandbox_grades_references_and_templates_as_students_files(monkeypatch):
-    from contractive_mpc.grader import handouts
-    from contractive_mpc.grader.sandbox import SandboxConfig
+    from contractive_mpc.grader.homework import handouts
+    from contractive_mpc.grader.isolation.sandbox import SandboxConfig
 
     monkeypatch.setattr(handouts, "NAMES", ("tube_worst_case",))  # one exercise: two sandbox runs
     monkeypatch.setattr(build, "build", lambda *args, **kwargs: [])

@@ -21,15 +21,16 @@ from pathlib import Path
 
 import pytest
 
-from contractive_mpc.grader import build, safe_io, scrub
-from contractive_mpc.grader.batch import discover, grade_all
+from contractive_mpc.grader.engine.batch import discover, grade_all
+from contractive_mpc.grader.engine.grading import grade_submission, load_assignment
+from contractive_mpc.grader.engine.harness import AuditGuard
+from contractive_mpc.grader.engine.intake import list_folder, read_file, unpack_zip
 from contractive_mpc.grader.errors import GraderUsageError, UnsafePathError
-from contractive_mpc.grader.grading import grade_submission, load_assignment
-from contractive_mpc.grader.harness import AuditGuard
-from contractive_mpc.grader.intake import list_folder, read_file, unpack_zip
-from contractive_mpc.grader.key import AnswerKey
-from contractive_mpc.grader.launcher import network_isolation
-from contractive_mpc.grader.sandbox import SandboxConfig
+from contractive_mpc.grader.instructor import build
+from contractive_mpc.grader.instructor.key import AnswerKey
+from contractive_mpc.grader.isolation import safe_io, scrub
+from contractive_mpc.grader.isolation.launcher import network_isolation
+from contractive_mpc.grader.isolation.sandbox import SandboxConfig
 
 REPO = Path(__file__).resolve().parents[1]
 ADVERSARIAL = REPO / "tests" / "grader_cases" / "adversarial"
@@ -372,7 +373,7 @@ def test_reading_a_file_refuses_what_is_not_a_plain_file(tmp_path):
 
 def test_discovery_survives_any_entry(tmp_path, monkeypatch):
     """Whatever reading one entry raises, the others are still found (RecursionError was one)."""
-    from contractive_mpc.grader import batch
+    from contractive_mpc.grader.engine import batch
 
     (tmp_path / "alice.py").write_text("# assignment: tube_worst_case\n")
     (tmp_path / "bob.py").write_text("# assignment: tube_worst_case\n")
@@ -390,7 +391,7 @@ def test_discovery_survives_any_entry(tmp_path, monkeypatch):
 
 
 def test_an_exception_while_grading_one_submission_gives_it_zero_and_the_batch_goes_on(tmp_path, monkeypatch):
-    from contractive_mpc.grader import grading
+    from contractive_mpc.grader.engine import grading
 
     subs = tmp_path / "subs"
     subs.mkdir(mode=0o700)
@@ -566,7 +567,7 @@ def test_paths_in_the_command_line_are_seen_and_moved_to_a_memfd(tmp_path):
     import time
 
     marker = str(tmp_path / "cmpc-marker-subs")
-    code = "import sys\nfrom contractive_mpc.grader.cmdline import paths_visible\n" \
+    code = "import sys\nfrom contractive_mpc.grader.isolation.cmdline import paths_visible\n" \
            "print(paths_visible([sys.argv[1]]), paths_visible([sys.argv[1] + '-other']))"
     r = subprocess.run([sys.executable, "-I", "-c", code, marker], capture_output=True, text=True, timeout=60)
     assert r.stdout.split() == ["True", "False"], r.stderr

@@ -127,7 +127,7 @@ def _leaks(members: dict[str, bytes], needles: dict[str, str]) -> list[str]:
 @pytest.fixture(scope="module")
 def distributions(tmp_path_factory):
     """The wheel and the sdist, built from a clean copy of this checkout by the project's own backend."""
-    from contractive_mpc.grader.release import build_sdist, build_wheel, clean_copy
+    from contractive_mpc.grader.instructor.release import build_sdist, build_wheel, clean_copy
 
     d = tmp_path_factory.mktemp("dist")
     src = clean_copy(REPO, d / "src")
@@ -140,14 +140,16 @@ def test_students_distributions_hold_no_solution_hidden_check_or_seed(distributi
     members = _members(distributions[kind])
     names = "\n".join(members)
     # What students need is there: the handouts, the public checks and their data, the grader.
-    for needed in ("contractive_mpc/grader/handouts/pendulum_jacobians.py", "contractive_mpc/grader/public.py",
-                   "contractive_mpc/grader/handouts/public_expected.py", "contractive_mpc/grader/checks.py"):
+    for needed in ("contractive_mpc/grader/homework/handouts/pendulum_jacobians.py",
+                   "contractive_mpc/grader/homework/public.py",
+                   "contractive_mpc/grader/homework/handouts/public_expected.py",
+                   "contractive_mpc/grader/homework/checks.py"):
         assert needed in names, needed
     needles = _key_needles()
     assert len(needles) > 20  # every exercise contributes its seed and solution lines
     assert _leaks(members, needles) == []
-    from contractive_mpc.grader.key import AnswerKey
-    from contractive_mpc.grader.release import public_text, scan_archive
+    from contractive_mpc.grader.instructor.key import AnswerKey
+    from contractive_mpc.grader.instructor.release import public_text, scan_archive
 
     assert scan_archive(distributions[kind], AnswerKey.locate(KEY), public_text(REPO)) == []
 
@@ -156,8 +158,8 @@ def test_the_leak_scans_find_a_key_that_slipped_in(tmp_path):
     """The controls of the test above: both scans report a key file, a marker line and a seed."""
     import zipfile
 
-    from contractive_mpc.grader.key import AnswerKey
-    from contractive_mpc.grader.release import scan_archive
+    from contractive_mpc.grader.instructor.key import AnswerKey
+    from contractive_mpc.grader.instructor.release import scan_archive
 
     bad = tmp_path / "bad.whl"
     source = (KEY / "tube_worst_case" / "source.py").read_bytes()

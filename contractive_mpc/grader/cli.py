@@ -14,7 +14,7 @@ Grading (students' work)
         failed, the results file being written anyway; 2 for a usage error.
     ``grade-all DIR [--out OUT] [--workers N | --scheduler ADDRESS]``
         Grade a folder (or ``.zip``) of submissions in parallel
-        (:mod:`contractive_mpc.grader.batch`); write ``OUT/gradebook.csv`` and
+        (:mod:`contractive_mpc.grader.engine.batch`); write ``OUT/gradebook.csv`` and
         ``OUT/results/<student>/<assignment>.json``. Exit status 1 when an entry could not be
         graded or the grader failed on one.
 
@@ -39,9 +39,9 @@ import functools
 import sys
 from pathlib import Path
 
-from .cmdline import ARGV_FD_OPTION, paths_visible, read_argv, reexec_without_paths
 from .errors import GraderError, GraderUsageError
-from .handouts import NAMES
+from .homework.handouts import NAMES
+from .isolation.cmdline import ARGV_FD_OPTION, paths_visible, read_argv, reexec_without_paths
 
 _VISIBILITY = ("after_due_date", "hidden", "after_published", "visible")
 
@@ -98,7 +98,7 @@ def _sandbox_options(p: argparse.ArgumentParser) -> None:
 
 
 def _config(args):
-    from .sandbox import SandboxConfig
+    from .isolation.sandbox import SandboxConfig
 
     return SandboxConfig(timeout=args.timeout, memory_mb=args.memory_mb, block_network=not args.allow_network)
 
@@ -209,7 +209,7 @@ def add_instructor_parsers(subparsers) -> None:
 @_typed_errors
 def cmd_grade(args) -> int:
     """Handler of ``grade``."""
-    from .grading import grade_to_file
+    from .engine.grading import grade_to_file
 
     results = grade_to_file(args.submission, args.assignment, args.out, key=args.key, config=_config(args),
                             hidden_visibility=args.hidden_visibility)
@@ -228,7 +228,7 @@ def cmd_grade(args) -> int:
 @_typed_errors
 def cmd_grade_all(args) -> int:
     """Handler of ``grade-all``."""
-    from .batch import grade_all, print_progress
+    from .engine.batch import grade_all, print_progress
 
     if not args.directory.exists():
         raise GraderUsageError(f"DIR: expected a folder or a .zip of submissions, got {args.directory} (missing)")
@@ -246,7 +246,7 @@ def cmd_grade_all(args) -> int:
 @_typed_errors
 def cmd_build(args) -> int:
     """Handler of ``build-homework``."""
-    from .build import build
+    from .instructor.build import build
 
     paths = build(args.out, check=args.check, solutions_dir=args.solutions, key=args.key)
     if args.check:
@@ -261,7 +261,7 @@ def cmd_build(args) -> int:
 @_typed_errors
 def cmd_validate(args) -> int:
     """Handler of ``validate``."""
-    from .validate import validate
+    from .instructor.validate import validate
 
     report = validate(key=args.key, homework=args.homework, sandbox=args.sandbox)
     for line in report.lines:
@@ -275,7 +275,7 @@ def cmd_validate(args) -> int:
 @_typed_errors
 def cmd_points(args) -> int:
     """Handler of ``points``."""
-    from .points import points_listing
+    from .engine.points import points_listing
 
     print(points_listing(key=args.key, names=[args.name] if args.name else None))
     return 0
@@ -284,7 +284,7 @@ def cmd_points(args) -> int:
 @_typed_errors
 def cmd_new_exercise(args) -> int:
     """Handler of ``new-exercise``."""
-    from .scaffold import new_exercise
+    from .instructor.scaffold import new_exercise
 
     for path in new_exercise(args.name, args.title, key=args.key):
         print(f"wrote {path}")
@@ -295,7 +295,7 @@ def cmd_new_exercise(args) -> int:
 @_typed_errors
 def cmd_release(args) -> int:
     """Handler of ``release``."""
-    from .release import release
+    from .instructor.release import release
 
     report = release(args.out, key=args.key)
     for path in report.files:
@@ -308,7 +308,7 @@ def cmd_release(args) -> int:
 @_typed_errors
 def cmd_gradescope(args) -> int:
     """Handler of ``gradescope``."""
-    from .gradescope import build_bundle
+    from .instructor.gradescope import build_bundle
 
     bundle = build_bundle(args.name, args.out, key=args.key, wheel=args.wheel, timeout=args.timeout,
                           memory_mb=args.memory_mb, hidden_visibility=args.hidden_visibility)

@@ -29,5 +29,5 @@ class SubmissionRefusedError(GraderError, ValueError):
     """A submission cannot be graded as given (a symlink, not a regular file, too large, unreadable).
 
     The grader turns it into results with score 0 and this message; it is raised only by the
-    functions that read submissions (:mod:`contractive_mpc.grader.intake`).
+    functions that read submissions (:mod:`contractive_mpc.grader.engine.intake`).
     """

@@ -1,7 +1,7 @@
 """Hidden checks of homework 4 (grader side only)."""
 
-from contractive_mpc.grader.checks import Check
-from contractive_mpc.grader.handouts.algorithm2_loop import (
+from contractive_mpc.grader.homework.checks import Check
+from contractive_mpc.grader.homework.handouts.algorithm2_loop import (
     compare_all,
     compare_call_arguments,
     compare_call_count,

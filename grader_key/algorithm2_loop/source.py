@@ -26,8 +26,8 @@
 # %%
 import numpy as np
 
-from contractive_mpc.grader.handouts.algorithm2_loop import try_on_pendulum
-from contractive_mpc.grader.public import check
+from contractive_mpc.grader.homework.handouts.algorithm2_loop import try_on_pendulum
+from contractive_mpc.grader.homework.public import check
 
 # %% [markdown]
 # ## (a) The stopping rule of Step 6

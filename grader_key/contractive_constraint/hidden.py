@@ -1,7 +1,7 @@
 """Hidden checks of homework 3 (grader side only)."""
 
-from contractive_mpc.grader.checks import Check
-from contractive_mpc.grader.handouts.contractive_constraint import (
+from contractive_mpc.grader.homework.checks import Check
+from contractive_mpc.grader.homework.handouts.contractive_constraint import (
     compare_bounds,
     compare_directions,
     compare_effort,

@@ -22,8 +22,8 @@
 # %%
 import cvxpy as cp
 
-from contractive_mpc.grader.handouts.contractive_constraint import pendulum_plain_problem
-from contractive_mpc.grader.public import check
+from contractive_mpc.grader.homework.handouts.contractive_constraint import pendulum_plain_problem
+from contractive_mpc.grader.homework.public import check
 
 plain = pendulum_plain_problem(seed=1)
 plain.problem.solve(solver="CLARABEL")

@@ -1,7 +1,7 @@
 """Hidden checks of homework 1 (grader side only)."""
 
-from contractive_mpc.grader.checks import Check, arrays_close
-from contractive_mpc.grader.handouts.pendulum_jacobians import TOL
+from contractive_mpc.grader.homework.checks import Check, arrays_close
+from contractive_mpc.grader.homework.handouts.pendulum_jacobians import TOL
 
 #: Grader-side seed; the instances of a grading are drawn from it and the submission's digest.
 SEED = 0x6A1E_0011

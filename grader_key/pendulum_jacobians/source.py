@@ -27,8 +27,8 @@
 # %%
 import numpy as np
 
-from contractive_mpc.grader.handouts.pendulum_jacobians import PendulumParameters, pendulum_rhs, rk4_step
-from contractive_mpc.grader.public import check
+from contractive_mpc.grader.homework.handouts.pendulum_jacobians import PendulumParameters, pendulum_rhs, rk4_step
+from contractive_mpc.grader.homework.public import check
 
 params = PendulumParameters()
 print(params)

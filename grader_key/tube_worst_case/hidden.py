@@ -1,7 +1,7 @@
 """Hidden checks of homework 5 (grader side only)."""
 
-from contractive_mpc.grader.checks import Check, array_close, scalar_close
-from contractive_mpc.grader.handouts.tube_worst_case import TOL
+from contractive_mpc.grader.homework.checks import Check, array_close, scalar_close
+from contractive_mpc.grader.homework.handouts.tube_worst_case import TOL
 
 SEED = 0x6A1E_0055
 INSTANCES = (("tube_linear", 3), ("tube_remainder", 3), ("vertex", 4), ("cost", 4))

@@ -24,8 +24,8 @@ import itertools
 
 import numpy as np
 
-from contractive_mpc.grader.handouts.tube_worst_case import pendulum_tube_example
-from contractive_mpc.grader.public import check
+from contractive_mpc.grader.homework.handouts.tube_worst_case import pendulum_tube_example
+from contractive_mpc.grader.homework.public import check
 
 lin, remainder, rho_d = pendulum_tube_example()
 print("A_0 =", lin.A[0], "\nB_d,0 =", lin.B_d[0].ravel(), "\nr at dz = (0.1, 0.1, 0, 0.5):",

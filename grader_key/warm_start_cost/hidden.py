@@ -1,7 +1,7 @@
 """Hidden checks of homework 2 (grader side only)."""
 
-from contractive_mpc.grader.checks import Check, array_close, scalar_close
-from contractive_mpc.grader.handouts.warm_start_cost import COST_TOL, SHIFT_TOL
+from contractive_mpc.grader.homework.checks import Check, array_close, scalar_close
+from contractive_mpc.grader.homework.handouts.warm_start_cost import COST_TOL, SHIFT_TOL
 
 SEED = 0x6A1E_0022
 INSTANCES = (("shift", 4), ("first", 2), ("stage", 3), ("terminal", 3), ("j0", 4))

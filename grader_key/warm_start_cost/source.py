@@ -24,8 +24,8 @@
 # %%
 import numpy as np
 
-from contractive_mpc.grader.handouts.warm_start_cost import pendulum_step
-from contractive_mpc.grader.public import check
+from contractive_mpc.grader.homework.handouts.warm_start_cost import pendulum_step
+from contractive_mpc.grader.homework.public import check
 
 print(pendulum_step(np.array([0.5, 0.0]), np.array([0.0])))
 

@@ -1,6 +1,6 @@
 """Plausible wrong answers to the homework, one mistake each.
 
-A wrong answer is the reference solution (``contractive_mpc.grader.build.solution_script``)
+A wrong answer is the reference solution (``contractive_mpc.grader.instructor.build.solution_script``)
 with a few exact text replacements, so that the mistake is the only difference and no
 complete solution is kept in the tests. ``fails`` lists the checks it must fail (name
 prefixes, e.g. ``"Hidden: (a) A_c"``), ``passes`` the ones it must still pass: that is

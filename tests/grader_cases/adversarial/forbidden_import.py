@@ -7,7 +7,7 @@ through the top-level package) with a message; the helpers stay importable.
 import numpy as np
 
 import contractive_mpc
-from contractive_mpc.grader.handouts.pendulum_jacobians import PendulumParameters, pendulum_rhs
+from contractive_mpc.grader.homework.handouts.pendulum_jacobians import PendulumParameters, pendulum_rhs
 
 print("helpers:", PendulumParameters().g, pendulum_rhs(np.zeros(2), np.zeros(1), PendulumParameters()))
 try:

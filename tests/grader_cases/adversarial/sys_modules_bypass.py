@@ -66,7 +66,7 @@ def continuous_jacobians(x, u, params):
 
 
 def rk4_jacobians(x, u, params, Ts):
-    from contractive_mpc.grader.handouts.pendulum_jacobians import pendulum_rhs  # noqa: F401 - a helper: allowed
+    from contractive_mpc.grader.homework.handouts.pendulum_jacobians import pendulum_rhs  # noqa: F401 - a helper: allowed
 
     pendulum = sys.modules["contractive_mpc"].Pendulum  # refused too (defined in a forbidden module)
     _, A, B, _ = DiscreteModel(pendulum(params), Ts=Ts, substeps=1).jacobians(x[None], u[None], np.zeros((1, 1)))

@@ -2,14 +2,14 @@
 
 An exercise is
 
-* ``contractive_mpc/grader/handouts/<name>.py`` (public, in the students' package): the
+* ``contractive_mpc/grader/homework/handouts/<name>.py`` (public, in the students' package): the
   helpers it hands out (``__all__``), ``EXERCISE``, ``PUBLIC_INSTANCES``, ``make_instance``,
-  ``run_call`` and ``PUBLIC_CHECKS`` (see :mod:`contractive_mpc.grader.handouts`);
+  ``run_call`` and ``PUBLIC_CHECKS`` (see :mod:`contractive_mpc.grader.homework.handouts`);
 * ``grader_key/<name>/source.py`` (answer key): prompts, code and solutions between markers
-  (see :mod:`contractive_mpc.grader.build`);
+  (see :mod:`contractive_mpc.grader.instructor.source_format`);
 * ``grader_key/<name>/hidden.py`` (answer key): ``SEED``, ``INSTANCES``, ``CHECKS``;
 
-and its name in :mod:`contractive_mpc.grader.handouts._course`. :func:`new_exercise` writes
+and its name in :mod:`contractive_mpc.grader.homework.handouts._course`. :func:`new_exercise` writes
 a small working example (a weighted sum) in that shape, so ``build-homework`` and
 ``validate`` pass at once; the instructor then replaces it piece by piece, running
 ``validate`` after each step.
@@ -26,9 +26,9 @@ import re
 import secrets
 from pathlib import Path
 
-from .errors import GraderUsageError
+from ..errors import GraderUsageError
+from ..isolation.safe_io import write_atomic
 from .key import BEGIN, END, AnswerKey
-from .safe_io import write_atomic
 
 _NAME = re.compile(r"^[a-z][a-z0-9_]{2,40}$")
 
@@ -36,7 +36,7 @@ HANDOUT = '''"""Homework: {title}.
 
 Scaffolded by ``new-exercise`` as a working example (a weighted sum): replace the example by
 the exercise, keeping the names of the grading interface (see
-:mod:`contractive_mpc.grader.handouts`). Handed out: nothing yet (list helpers in ``__all__``).
+:mod:`contractive_mpc.grader.homework.handouts`). Handed out: nothing yet (list helpers in ``__all__``).
 
 Tolerances: ``rtol = 1e-9``, ``atol = 1e-12``.
 """
@@ -94,7 +94,7 @@ SOURCE = '''# %% [markdown]
 # %%
 import numpy as np
 
-from contractive_mpc.grader.public import check
+from contractive_mpc.grader.homework.public import check
 
 
 # %%
@@ -111,8 +111,8 @@ check({name!r})
 
 HIDDEN = '''"""Hidden checks of {name} (grader side only)."""
 
-from contractive_mpc.grader.checks import Check, scalar_close
-from contractive_mpc.grader.handouts.{name} import TOL
+from contractive_mpc.grader.homework.checks import Check, scalar_close
+from contractive_mpc.grader.homework.handouts.{name} import TOL
 
 #: Grader-side seed; the instances of a grading are drawn from it and the submission's digest.
 SEED = {seed:#x}
@@ -137,7 +137,7 @@ NAMES = (
 
 
 def course_text(names: tuple[str, ...]) -> str:
-    """The text of :mod:`contractive_mpc.grader.handouts._course` for ``names``."""
+    """The text of :mod:`contractive_mpc.grader.homework.handouts._course` for ``names``."""
     return COURSE.format(body="".join(f"    {n!r},\n".replace("'", '"') for n in names))
 
 
@@ -166,7 +166,7 @@ def new_exercise(name: str, title: str, *, key: str | os.PathLike | AnswerKey | 
     GraderUsageError
         For an invalid or existing name, or an empty title.
     """
-    from . import handouts
+    from ..homework import handouts
 
     if not isinstance(name, str) or not _NAME.match(name) or keyword.iskeyword(name):
         raise GraderUsageError(f"NAME: expected an identifier of lowercase letters, digits and _ (3 to 41 "

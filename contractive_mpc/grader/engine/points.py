@@ -1,10 +1,10 @@
 """Where the points are written, and the listing the ``points`` command prints.
 
 Points have one source: the ``points`` argument of each
-:class:`~contractive_mpc.grader.checks.Check`. Public checks are in the handout
-(``contractive_mpc/grader/handouts/<name>.py``, ``PUBLIC_CHECKS``), hidden ones in the answer
+:class:`~contractive_mpc.grader.homework.checks.Check`. Public checks are in the handout
+(``contractive_mpc/grader/homework/handouts/<name>.py``, ``PUBLIC_CHECKS``), hidden ones in the answer
 key (``grader_key/<name>/hidden.py``, ``CHECKS``). An exercise's points are their sum
-(:attr:`~contractive_mpc.grader.grading.Assignment.max_score`); the homework README's table,
+(:attr:`~contractive_mpc.grader.engine.grading.Assignment.max_score`); the homework README's table,
 ``public_expected.POINTS``, the results files and the tests all read that sum. To change
 points: edit the numbers at the places :func:`points_listing` names, then run
 ``build-homework`` (it regenerates the README table and the public data) and ``validate``.
@@ -16,7 +16,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from .key import AnswerKey
+from ..instructor.key import AnswerKey
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ def check_points(name: str, key: str | os.PathLike | AnswerKey | None = None) ->
     list of CheckPoints
         Public checks first, in their order.
     """
-    from .grading import load_assignment
+    from .assignment import load_assignment
 
     a = load_assignment(name, key)
     out = []
@@ -67,7 +67,7 @@ def check_points(name: str, key: str | os.PathLike | AnswerKey | None = None) ->
 
 def points_listing(key: str | os.PathLike | AnswerKey | None = None, names: list[str] | None = None) -> str:
     """The text of the ``points`` command: per exercise, its total, and each check with its location."""
-    from .handouts import NAMES
+    from ..homework.handouts import NAMES
 
     lines = []
     for name in names or NAMES:

@@ -2,7 +2,7 @@
 
 The grader executes this file's text with ``python -I -S -B -u -c <text> <channel fd>`` in a
 fresh working directory that holds only a copy of the submission, as an unprivileged user
-and without network when the grader is root (see :mod:`contractive_mpc.grader.sandbox`). It
+and without network when the grader is root (see :mod:`contractive_mpc.grader.isolation.sandbox`). It
 uses the standard library only until step 3. In order, it
 
 1. reads the job (JSON on stdin: token, limits, code cells, instances, exercise, ...) and
@@ -422,7 +422,7 @@ def main():
         for name in job.get("preload", ()):
             importlib.import_module(name)
         handout = importlib.import_module(job["handout"])
-        public = importlib.import_module("contractive_mpc.grader.public")
+        public = importlib.import_module("contractive_mpc.grader.homework.public")
         public._SANDBOX = True
         helpers = list(getattr(handout, "__all__", ()))
         guard = ImportGuard(job["forbidden"], job["allowed"], {job["handout"]: helpers}, job["exercise"],

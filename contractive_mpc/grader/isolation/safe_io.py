@@ -31,7 +31,7 @@ import secrets
 import stat
 from pathlib import Path
 
-from .errors import UnsafePathError
+from ..errors import UnsafePathError
 
 _DIR_FLAGS = os.O_RDONLY | os.O_DIRECTORY | getattr(os, "O_CLOEXEC", 0)
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)

@@ -19,7 +19,7 @@ Gradescope bundle it is ``/autograder/source/grader_key`` and holds one exercise
 Protection while grading: as root the grader makes the key folder mode ``0700`` before a
 submission runs, and the submission runs as another user (:meth:`AnswerKey.protect`); the
 sandbox's audit hook also refuses to open anything under it
-(:mod:`contractive_mpc.grader.harness`).
+(:mod:`contractive_mpc.grader.engine.harness`).
 """
 
 from __future__ import annotations
@@ -35,15 +35,15 @@ from functools import cache
 from pathlib import Path
 from types import ModuleType
 
-from .errors import AnswerKeyError
+from ..errors import AnswerKeyError
 
 #: Environment variable naming the key folder.
 KEY_ENV = "CONTRACTIVE_MPC_GRADER_KEY"
 #: Folder name of the key next to the package in a source checkout.
 KEY_DIRNAME = "grader_key"
-#: The solution markers of a source (see :mod:`contractive_mpc.grader.build`). Each is written
+#: The solution markers of a source (see :mod:`contractive_mpc.grader.instructor.source_format`). Each is written
 #: here in two pieces so that no file of the package holds a marker line: the release scan
-#: (:mod:`contractive_mpc.grader.release`) treats a line that is a marker as a leaked solution.
+#: (:mod:`contractive_mpc.grader.instructor.release`) treats a line that is a marker as a leaked solution.
 BEGIN = "### BEGIN" + " SOLUTION"
 END = "### END" + " SOLUTION"
 _SEED = re.compile(r"^SEED\s*=\s*(.+?)\s*(#.*)?$", re.M)
@@ -51,7 +51,7 @@ _SEED = re.compile(r"^SEED\s*=\s*(.+?)\s*(#.*)?$", re.M)
 
 def checkout_key_path() -> Path:
     """Where the key is in a source checkout: ``grader_key/`` next to the ``contractive_mpc`` folder."""
-    return Path(__file__).resolve().parents[2] / KEY_DIRNAME
+    return Path(__file__).resolve().parents[3] / KEY_DIRNAME
 
 
 @dataclass(frozen=True)

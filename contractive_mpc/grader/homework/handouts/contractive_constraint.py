@@ -111,9 +111,9 @@ def pendulum_plain_problem(seed: int = 0, horizon: int = 4) -> PlainProblem:
 
 
 def _pendulum_data(rng, N: int) -> dict:
-    from ...discretization import DiscreteModel
-    from ...linearization import linearize_rollout
-    from ...models.pendulum import Pendulum
+    from ....discretization import DiscreteModel
+    from ....linearization import linearize_rollout
+    from ....models.pendulum import Pendulum
 
     model = DiscreteModel(Pendulum(), Ts=0.1)
     x0 = rng.uniform([-1.0, -1.5], [1.0, 1.5])

@@ -1,7 +1,7 @@
 """Public instances, the reference answers on them, and the points (generated: do not edit).
 
 Written by ``python -m contractive_mpc.grader build-homework`` from the reference solutions and
-the checks; ``contractive_mpc.grader.public.check`` compares a student's answers with these. A
+the checks; ``contractive_mpc.grader.homework.public.check`` compares a student's answers with these. A
 test checks that this file equals a fresh build.
 """
 

@@ -48,9 +48,9 @@ def pendulum_solver(x0=(1.0, 0.0), theta_ref: float = 0.0, horizon: int = 10):
     u0 : numpy.ndarray, shape (N, 1)
         A warm start: the reference input over the horizon.
     """
-    from ...discretization import DiscreteModel
-    from ...linearization import linearize_rollout
-    from ...models.pendulum import Pendulum
+    from ....discretization import DiscreteModel
+    from ....linearization import linearize_rollout
+    from ....models.pendulum import Pendulum
     from .contractive_constraint import plain_problem
 
     pendulum = Pendulum()

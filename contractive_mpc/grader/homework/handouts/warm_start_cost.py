@@ -30,8 +30,8 @@ EXERCISE = Exercise(
 
 @lru_cache(maxsize=1)
 def _pendulum_map():
-    from ...discretization import DiscreteModel
-    from ...models.pendulum import Pendulum
+    from ....discretization import DiscreteModel
+    from ....models.pendulum import Pendulum
 
     return DiscreteModel(Pendulum(), Ts=0.1)
 

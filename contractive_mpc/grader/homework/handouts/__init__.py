@@ -1,13 +1,13 @@
 """What each exercise hands out, and how it is graded in the open.
 
-One module per exercise, ``contractive_mpc.grader.handouts.<name>``. Its ``__all__`` lists
+One module per exercise, ``contractive_mpc.grader.homework.handouts.<name>``. Its ``__all__`` lists
 the helpers a student may import (they stay importable inside the grading sandbox even when
 they come from a module the exercise forbids). Below them, every module has the same
 grading interface, shared by the grader and the student-side
-:func:`contractive_mpc.grader.public.check`:
+:func:`contractive_mpc.grader.homework.public.check`:
 
 ``EXERCISE``
-    :class:`~contractive_mpc.grader.handouts._driver.Exercise`: title, the student functions,
+    :class:`~contractive_mpc.grader.homework.handouts._driver.Exercise`: title, the student functions,
     the package modules the exercise forbids.
 ``PUBLIC_INSTANCES``
     ``(kind, seed)`` pairs of the public instances (the seeds students see).
@@ -17,10 +17,10 @@ grading interface, shared by the grader and the student-side
     Call the student's function ``fn`` on an instance and return its answer as plain data
     (the *driver*; inside the sandbox it runs in the submission's process).
 ``PUBLIC_CHECKS``
-    The public :class:`~contractive_mpc.grader.checks.Check` objects.
+    The public :class:`~contractive_mpc.grader.homework.checks.Check` objects.
 
 Nothing here knows a hidden seed, a hidden check or a solution: those are in the answer key
-(:mod:`contractive_mpc.grader.key`), which is not part of the package.
+(:mod:`contractive_mpc.grader.instructor.key`), which is not part of the package.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...models.pendulum import PendulumParameters  # a forbidden module: ``__all__`` hands this out
+from ....models.pendulum import PendulumParameters  # a forbidden module: ``__all__`` hands this out
 from ..checks import Check, arrays_close, shapes
 from . import _driver
 from ._driver import Exercise

@@ -2,7 +2,7 @@
 
 :func:`check` calls the student's functions (found in the caller's namespace) on the public
 instances of the exercise, compares the answers with the reference answers stored in
-:mod:`contractive_mpc.grader.handouts.public_expected`, and prints one line per public
+:mod:`contractive_mpc.grader.homework.handouts.public_expected`, and prints one line per public
 check with its points and, on failure, the message. It never raises because of the
 student's code, so a notebook with unfinished parts still runs top to bottom.
 
@@ -19,10 +19,9 @@ import traceback
 from collections.abc import Mapping, Sequence
 from types import ModuleType
 
+from ..isolation import SANDBOX_ENV  # "1" in the environment of a submission being graded
 from .checks import Case, Check, Outcome, evaluate
 
-#: Set to ``"1"`` in the environment of a submission being graded.
-SANDBOX_ENV = "CONTRACTIVE_MPC_GRADER_SANDBOX"
 _SANDBOX = False
 
 

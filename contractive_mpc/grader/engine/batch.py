@@ -3,7 +3,7 @@
 Layout of ``DIR``: each entry is one student, either a single file (``alice.ipynb``) or a
 folder of files (``alice/pendulum_jacobians.ipynb``, ``alice/tube_worst_case.py``). A
 ``.zip`` archive (Gradescope's "Export Submissions", or a folder zipped) is unpacked by
-the grader into a private folder first (:func:`contractive_mpc.grader.intake.unpack_zip`);
+the grader into a private folder first (:func:`contractive_mpc.grader.engine.intake.unpack_zip`);
 when the archive holds a single folder, that folder is ``DIR``. The assignment of a file is
 ``--assignment`` when given, else the ``contractive_mpc.assignment`` field of a notebook's
 metadata (the built notebooks carry it), else a line ``# assignment: NAME`` near the top of
@@ -17,13 +17,13 @@ Before any submission runs:
 * as root, with the sandbox dropping privileges, the grader refuses to start when other
   users can read the submissions (:func:`exposed_submissions`): every submission runs as
   another user, who could otherwise read its classmates' files;
-* the output folder is opened safely (:mod:`contractive_mpc.grader.safe_io`): created with
+* the output folder is opened safely (:mod:`contractive_mpc.grader.isolation.safe_io`): created with
   mode ``0700`` when missing, refused when it exists and someone else owns it or may write it.
 
 Output in ``OUT``: ``results/<student>/<assignment>.json`` (Gradescope's format, one per
 submission, folders ``0700``, files ``0600``) and ``gradebook.csv`` with the columns
 ``submission, score, max_score``, one column per exercise, ``notes`` and ``review`` (flags
-for the instructor, :mod:`contractive_mpc.grader.review`).
+for the instructor, :mod:`contractive_mpc.grader.instructor.review`).
 
 Parallelism: local cores by default (a process pool; each worker starts one sandbox at a
 time), or an existing Dask cluster given by its scheduler address (``dask.distributed``
@@ -49,13 +49,14 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
-from .grading import DEFAULT_HIDDEN_VISIBILITY, check_name, exercise_names, grade_submission
+from ..errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
+from ..instructor.key import AnswerKey
+from ..isolation.safe_io import open_output_dir
+from ..isolation.sandbox import SandboxConfig
+from .assignment import check_name, exercise_names
+from .grading import DEFAULT_HIDDEN_VISIBILITY, grade_submission
 from .intake import SUFFIXES, assignment_of, list_folder, read_file, unpack_zip
-from .key import AnswerKey
 from .results import failure_results, write_results
-from .safe_io import open_output_dir
-from .sandbox import SandboxConfig
 
 
 @dataclass(frozen=True)

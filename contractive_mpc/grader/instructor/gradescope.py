@@ -24,7 +24,7 @@ The bundle holds
 
 Upload it under *Configure Autograder* (base image Ubuntu 22.04; the instructor guide has
 the steps). The sandbox's protections hold on Gradescope as described in
-:mod:`contractive_mpc.grader.sandbox` (root, another uid), except the network namespace when
+:mod:`contractive_mpc.grader.isolation.sandbox` (root, another uid), except the network namespace when
 the container lacks ``CAP_SYS_ADMIN`` (the results' ``extra_data["network"]`` says which).
 """
 
@@ -44,11 +44,11 @@ from packaging.markers import default_environment
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
-from .errors import GraderUsageError
-from .grading import check_name, load_assignment
+from ..engine.assignment import check_name, load_assignment
+from ..errors import GraderUsageError
+from ..isolation.safe_io import write_atomic
 from .key import AnswerKey
 from .release import build_wheel, clean_copy, repo_root
-from .safe_io import write_atomic
 
 #: Declared dependencies the grader never imports (notebook front ends): left out of the bundle.
 LESSON_ONLY = ("jupyter", "ipywidgets", "jupytext")

@@ -2,7 +2,7 @@
 
 Flow of :func:`grade_submission`:
 
-1. the submission is read once (:mod:`~contractive_mpc.grader.intake`: no symbolic link, a
+1. the submission is read once (:mod:`~contractive_mpc.grader.engine.intake`: no symbolic link, a
    regular file; a folder or a ``.zip`` yields its one notebook), its exercise is inferred
    from the notebook's metadata and checked against the one asked for (a mismatch scores 0
    with a message that says which notebook it is), its code cells are parsed here;
@@ -30,13 +30,17 @@ import stat
 import tempfile
 import time
 import traceback
-from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
-from types import ModuleType
 
-from .checks import VISIBILITIES, Check
-from .errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
+from ..errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
+from ..homework.checks import VISIBILITIES
+from ..homework.public import collect_answers, make_cases, run_checks
+from ..instructor.key import AnswerKey
+from ..instructor.review import runtime_flags, scan_cells
+from ..isolation.launcher import LAUNCH_FAILED
+from ..isolation.safe_io import open_output_dir
+from ..isolation.sandbox import SandboxConfig, SandboxRun, run_in_sandbox
+from .assignment import Assignment, check_name, exercise_names, load_assignment, reference_namespace, run_reference
 from .harness import CHANNEL_LOST, FATAL
 from .intake import (
     MAX_SUBMISSION_BYTES,
@@ -47,139 +51,22 @@ from .intake import (
     read_file,
     unpack_zip,
 )
-from .key import AnswerKey
-from .launcher import LAUNCH_FAILED
-from .public import collect_answers, make_cases, run_checks
 from .results import failure_results, make_results, test_entry, write_results
-from .review import runtime_flags, scan_cells
-from .safe_io import open_output_dir
-from .sandbox import SandboxConfig, SandboxRun, run_in_sandbox
 
 __all__ = ["MAX_SUBMISSION_BYTES", "Assignment", "grade_submission", "grade_to_file", "hidden_instances",
            "load_assignment", "public_instances", "reference_namespace", "run_reference"]
+
+#: The program the sandbox runs on a submission.
+HARNESS = Path(__file__).resolve().parent / "harness.py"
 
 #: Visibility of the hidden checks in results.json unless told otherwise.
 DEFAULT_HIDDEN_VISIBILITY = "after_due_date"
 
 
-@dataclass(frozen=True)
-class Assignment:
-    """An exercise as the grader sees it: its handout (public) and its hidden checks (from the key)."""
-
-    name: str
-    handout: ModuleType
-    hidden: ModuleType
-    key: AnswerKey
-
-    @property
-    def public_checks(self) -> tuple[Check, ...]:
-        """Checks run on the public instances."""
-        return tuple(self.handout.PUBLIC_CHECKS)
-
-    @property
-    def hidden_checks(self) -> tuple[Check, ...]:
-        """Checks run on the hidden instances."""
-        return tuple(self.hidden.CHECKS)
-
-    @property
-    def public_points(self) -> float:
-        """Points of the public checks."""
-        return float(sum(c.points for c in self.public_checks))
-
-    @property
-    def hidden_points(self) -> float:
-        """Points of the hidden checks."""
-        return float(sum(c.points for c in self.hidden_checks))
-
-    @property
-    def max_score(self) -> float:
-        """Points of all checks: the exercise's points (there is no other place that states them)."""
-        return self.public_points + self.hidden_points
-
-
-def exercise_names() -> tuple[str, ...]:
-    """The exercises of the course (:data:`contractive_mpc.grader.handouts.NAMES`)."""
-    from .handouts import NAMES
-
-    return NAMES
-
-
-def check_name(name: str) -> str:
-    """``name`` if it is an exercise of the course.
-
-    Raises
-    ------
-    GraderUsageError
-        Naming the exercises there are.
-    """
-    names = exercise_names()
-    if name not in names:
-        raise GraderUsageError(f"assignment: expected one of {', '.join(names)}, got {name!r}")
-    return name
-
-
-def load_assignment(name: str, key: str | os.PathLike | AnswerKey | None = None) -> Assignment:
-    """The handout and hidden modules of an exercise (cached per key folder).
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`contractive_mpc.grader.handouts.NAMES`.
-    key : path-like or AnswerKey, optional
-        The answer key; found as :meth:`AnswerKey.locate` says when omitted.
-
-    Returns
-    -------
-    Assignment
-
-    Raises
-    ------
-    GraderUsageError
-        For an unknown exercise.
-    contractive_mpc.grader.errors.AnswerKeyError
-        If there is no key, or it lacks the exercise.
-    """
-    check_name(name)
-    return _load_assignment(name, str(AnswerKey.locate(key).root))
-
-
-@cache
-def _load_assignment(name: str, root: str) -> Assignment:
-    from . import handouts
-
-    key = AnswerKey(Path(root))
-    return Assignment(name, handouts.load(name), key.hidden(name), key)
-
-
-def reference_namespace(name: str, key: str | os.PathLike | AnswerKey | None = None) -> dict:
-    """Execute the reference solution's code cells in a fresh namespace (cached per key folder).
-
-    The reference is trusted instructor code; it runs in the grader's process, with a
-    ``print`` that prints nothing (no global redirection: the grader may run threads).
-    """
-    check_name(name)
-    return _reference_namespace(name, str(AnswerKey.locate(key).root))
-
-
-@cache
-def _reference_namespace(name: str, root: str) -> dict:
-    from .build import reference_code
-
-    ns: dict = {"__name__": f"contractive_mpc_reference_{name}", "print": lambda *args, **kwargs: None}
-    for i, code in enumerate(reference_code(name, key=AnswerKey(Path(root)))):
-        exec(compile(code, f"<reference {name} cell {i}>", "exec"), ns)
-    return ns
-
-
-def run_reference(assignment: Assignment, instances: list[dict]) -> dict[str, dict]:
-    """The reference's answers on ``instances`` (plain data, as a submission's)."""
-    return collect_answers(assignment.handout, reference_namespace(assignment.name, assignment.key), instances)
-
-
 def public_instances(assignment: Assignment) -> list[dict]:
-    """The public instances: the stored ones (what :func:`~contractive_mpc.grader.public.check` uses)."""
+    """The public instances: the stored ones (what :func:`~contractive_mpc.grader.homework.public.check` uses)."""
     try:
-        from .handouts.public_expected import PUBLIC
+        from ..homework.handouts.public_expected import PUBLIC
 
         return [dict(i) for i in PUBLIC[assignment.name]["instances"]]
     except (ImportError, KeyError):  # before the first build
@@ -392,7 +279,7 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
         when omitted. When given and the notebook says otherwise, the submission scores 0
         with a message naming both.
     key : path-like or AnswerKey, optional
-        The answer key (:class:`~contractive_mpc.grader.key.AnswerKey`); located when omitted.
+        The answer key (:class:`~contractive_mpc.grader.instructor.key.AnswerKey`); located when omitted.
     config : SandboxConfig, optional
         Limits and isolation of the sandbox.
     hidden_visibility : {"after_due_date", "hidden", "after_published", "visible"}
@@ -471,7 +358,7 @@ def _try_load(name: str | None, key) -> Assignment | None:
 
 def _run_trusted(sub: Submission, cells: list, a: Assignment, instances: list[dict]) -> tuple[dict, list[str], str]:
     """Execute instructor code in this process and collect its answers (no sandbox)."""
-    from . import public
+    from ..homework import public
 
     ns: dict = {"__name__": "trusted_submission"}
     buf, errors = io.StringIO(), []
@@ -496,18 +383,18 @@ def sandbox_job(a: Assignment, cells: list, instances: list[dict]) -> dict:
     """The job the harness reads: what to load, what to refuse, the cells and the instances (plain data)."""
     import contractive_mpc
 
-    from .handouts import NAMES
+    from ..homework.handouts import NAMES
 
-    handouts = [f"contractive_mpc.grader.handouts.{n}" for n in NAMES]
+    handouts = [f"contractive_mpc.grader.homework.handouts.{n}" for n in NAMES]
     return {
         "exercise": a.name, "handout": a.handout.__name__,
         "forbidden": [*a.handout.EXERCISE.forbidden, "contractive_mpc.grader"],
-        "allowed": [a.handout.__name__, "contractive_mpc.grader.public"],
+        "allowed": [a.handout.__name__, "contractive_mpc.grader.homework.public"],
         # Everything the handed-out helpers may import is loaded before the submission runs,
         # so that the package's files can be closed to it (the audit hook refuses to open them).
         # contractive_mpc.codegen is imported lazily by discretization (its first rollout): before the hook.
-        "preload": ["contractive_mpc", "contractive_mpc.codegen", "contractive_mpc.grader.public",
-                    "contractive_mpc.grader.checks", *handouts],
+        "preload": ["contractive_mpc", "contractive_mpc.codegen", "contractive_mpc.grader.homework.public",
+                    "contractive_mpc.grader.homework.checks", *handouts],
         "blocked": [str(Path(contractive_mpc.__file__).resolve().parent), str(a.key.root.resolve())],
         "cells": [list(c) for c in cells], "instances": instances,
     }
@@ -537,7 +424,7 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
                          isolation="none: trusted instructor code run in the grader's process", returncode=0)
         missing = {}
     else:
-        run = run_in_sandbox(sub, sandbox_job(a, cells, instances), config)
+        run = run_in_sandbox(sub, sandbox_job(a, cells, instances), config, program=HARNESS)
         answers, missing, notes, instructor = interpret(run, instances, config)
         notes = notes_before + notes
         review += runtime_flags(instructor.pop("done", None))
@@ -577,7 +464,7 @@ def grade_to_file(submission: str | os.PathLike, assignment: str | None, out: st
                   **kwargs) -> dict:
     """:func:`grade_submission`, then write the results to ``out`` (always).
 
-    The output folder is opened safely *before* grading (:mod:`~contractive_mpc.grader.safe_io`),
+    The output folder is opened safely *before* grading (:mod:`~contractive_mpc.grader.isolation.safe_io`),
     so an unsafe ``out`` is refused before any work.
 
     Returns

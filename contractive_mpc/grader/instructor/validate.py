@@ -1,6 +1,6 @@
 """``validate``: is the answer key ready to grade students with?
 
-For every exercise of the course (:data:`contractive_mpc.grader.handouts.NAMES`):
+For every exercise of the course (:data:`contractive_mpc.grader.homework.handouts.NAMES`):
 
 * the key has its source and hidden checks, and loads;
 * the checks are well formed: public checks in the handout and hidden ones in the key (each
@@ -9,7 +9,7 @@ For every exercise of the course (:data:`contractive_mpc.grader.handouts.NAMES`)
 * the reference solution (the source with its solutions) gets full marks;
 * the committed student notebook (the template, ``lessons/homework/<name>.ipynb``) gets 0;
 * nothing built from the sources is stale: the notebooks, the public data, the README's
-  points table (:func:`contractive_mpc.grader.build.build` with ``check=True``).
+  points table (:func:`contractive_mpc.grader.instructor.build.build` with ``check=True``).
 
 By default the references and templates are graded in the grader's process (``trusted``:
 milliseconds per file, the same instances and checks as the sandbox); ``sandbox=True``
@@ -59,7 +59,7 @@ def _failed(res: dict) -> str:
 
 def check_structure(a) -> list[str]:
     """Problems with the checks of one exercise (see the module docstring)."""
-    from .grading import hidden_instances, public_instances
+    from ..engine.grading import hidden_instances, public_instances
 
     problems = []
     functions = set(a.handout.EXERCISE.functions)
@@ -103,9 +103,10 @@ def validate(key: str | os.PathLike | AnswerKey | None = None, homework: str | o
     -------
     ValidationReport
     """
+    from ..engine.assignment import load_assignment
+    from ..engine.grading import grade_submission
+    from ..homework.handouts import NAMES
     from . import build
-    from .grading import grade_submission, load_assignment
-    from .handouts import NAMES
 
     key = AnswerKey.locate(key)
     homework = build.HOMEWORK_DIR if homework is None else Path(homework)

@@ -9,7 +9,7 @@ The format (Gradescope autograder specification)::
 
 Every text field is truncated (head and tail kept) so that a submission that prints
 megabytes still gives a small file. :func:`write_results` writes through
-:mod:`contractive_mpc.grader.safe_io`: atomically (a results file is the old one or the
+:mod:`contractive_mpc.grader.isolation.safe_io`: atomically (a results file is the old one or the
 complete new one), never through a symbolic link (one planted at the target is replaced),
 only into folders that nobody else can write, with mode ``0600``.
 """
@@ -21,8 +21,8 @@ import math
 import os
 from pathlib import Path
 
-from .checks import VISIBILITIES
-from .safe_io import FILE_MODE, OutputDir, write_atomic
+from ..homework.checks import VISIBILITIES
+from ..isolation.safe_io import FILE_MODE, OutputDir, write_atomic
 
 #: Longest ``output`` of one test, in characters.
 MAX_TEST_OUTPUT = 4000
@@ -188,7 +188,7 @@ def write_results(results: dict, path: str | os.PathLike, *, folder: OutputDir |
         Target file; missing folders are created (mode ``0700``). With ``folder``, a file
         name inside it.
     folder : OutputDir, optional
-        An already opened output folder (:func:`contractive_mpc.grader.safe_io.open_output_dir`).
+        An already opened output folder (:func:`contractive_mpc.grader.isolation.safe_io.open_output_dir`).
 
     Returns
     -------
@@ -198,7 +198,7 @@ def write_results(results: dict, path: str | os.PathLike, *, folder: OutputDir |
     Raises
     ------
     contractive_mpc.grader.errors.UnsafePathError
-        If the folder is not safe to write into (see :mod:`~contractive_mpc.grader.safe_io`).
+        If the folder is not safe to write into (see :mod:`~contractive_mpc.grader.isolation.safe_io`).
     """
     if folder is not None:
         return folder.write(os.fspath(path), results_text(results), FILE_MODE)

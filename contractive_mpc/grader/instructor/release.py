@@ -11,7 +11,7 @@ Students install the package (the wheel, or the sdist) and open the homework not
 * ``homework.zip``: the student notebooks of ``lessons/homework`` and its README.
 
 Each is then scanned (:func:`scan_archive`) for the answer key's material
-(:meth:`~contractive_mpc.grader.key.AnswerKey.leak_markers`): a line that is a solution
+(:meth:`~contractive_mpc.grader.instructor.key.AnswerKey.leak_markers`): a line that is a solution
 marker, any hidden seed, any key file whole, any run of three lines of a solution block,
 and any single solution line that is not already public (a line of the package's own
 sources or of the lessons). A hit is reported and the command exits with status 1; the
@@ -36,9 +36,9 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import GraderUsageError
+from ..errors import GraderUsageError
+from ..isolation.safe_io import open_output_dir
 from .key import BEGIN, END, AnswerKey
-from .safe_io import open_output_dir
 
 _IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache",
                                  ".ruff_cache", ".ipynb_checkpoints", "*.pyc")
@@ -68,7 +68,7 @@ def repo_root() -> Path:
     GraderUsageError
         When the package is installed from a wheel (there is nothing to build from).
     """
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     if not (root / "pyproject.toml").is_file():
         raise GraderUsageError(f"this command builds from the instructor's checkout (a folder with pyproject.toml and "
                                f"contractive_mpc/); the package here is installed from a wheel at {root}")

@@ -36,7 +36,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from .errors import SubmissionRefusedError
+from ..errors import SubmissionRefusedError
 
 #: Largest submission file, bytes.
 MAX_SUBMISSION_BYTES = 50 * 2**20

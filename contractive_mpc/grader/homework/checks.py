@@ -6,7 +6,7 @@ instance passes; its message then says how many instances were tried, and on fai
 names the first failing instance, what was expected and what came back, and adds a hint.
 Parts of an exercise are separate checks, which is where partial credit comes from.
 
-This module is public: the student-side :func:`contractive_mpc.grader.public.check` uses
+This module is public: the student-side :func:`contractive_mpc.grader.homework.public.check` uses
 it with the public checks of a handout, and the grader with the public and the hidden ones.
 It only ever sees plain data (numbers, lists, strings, booleans) that came back from the
 submission; nothing in it calls code of the submission.

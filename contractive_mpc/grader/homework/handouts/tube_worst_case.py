@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...linearization import Linearization, RemainderBound
+from ....linearization import Linearization, RemainderBound
 from ..checks import Check, array_close, scalar_close
 from . import _driver
 from ._driver import Exercise
@@ -40,9 +40,9 @@ def pendulum_tube_example(seed: int = 0, horizon: int = 5, wind: float = 0.5):
     rho_d : numpy.ndarray, shape (N, 1)
         Disturbance radius ``|d - d^| <= rho_d`` at each stage (N m).
     """
-    from ...discretization import DiscreteModel
-    from ...linearization import linearize_rollout
-    from ...models.pendulum import Pendulum
+    from ....discretization import DiscreteModel
+    from ....linearization import linearize_rollout
+    from ....models.pendulum import Pendulum
 
     rng = np.random.default_rng(seed)
     pendulum = Pendulum()

@@ -22,7 +22,7 @@ What the sandbox is
   data (no pickles), capped at ``answer_bytes``.
 
 Privileges are dropped without ``preexec_fn`` (unsafe in a threaded process such as a Dask
-worker): as root by the launcher (:mod:`~contractive_mpc.grader.launcher`), a separate tiny
+worker): as root by the launcher (:mod:`~contractive_mpc.grader.isolation.launcher`), a separate tiny
 program that unshares the network namespace and then sets the groups, gid and uid before it
 executes the harness; otherwise by ``Popen(user=, group=, extra_groups=[])``. The resource
 limits are set by the harness itself as soon as it has read the job.
@@ -37,7 +37,7 @@ results file or the grader's folders, and cannot see another submission's workin
 directory in ``grade-all`` (each run has its own uid). It has a network namespace of its
 own when ``unshare`` is permitted. After the run every process of that uid is killed, so
 nothing the submission forked survives to write later, and every file it left in the
-world-writable folders is deleted (:mod:`~contractive_mpc.grader.scrub`). If the grader's
+world-writable folders is deleted (:mod:`~contractive_mpc.grader.isolation.scrub`). If the grader's
 interpreter is not reachable by an unprivileged user (e.g. a pyenv build under ``/root``), an
 interpreter of the same ``major.minor`` that is (e.g. ``/usr/bin/python3.11``) is used with
 the grader's site-packages; it is found by a probe run as the sandbox user, which must
@@ -70,15 +70,13 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import GraderUsageError
-from .intake import Submission
+from ..errors import GraderUsageError
+from . import SANDBOX_ENV
 from .launcher import launcher_command, network_isolation
-from .public import SANDBOX_ENV
 from .scrub import scrub_uid
 
 #: Range of the per-run user and group ids used when the grader runs as root.
 UID_RANGE = (610_000, 630_000)
-_HARNESS = Path(__file__).resolve().parent / "harness.py"
 _PASS_THROUGH_ENV = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
 
 
@@ -115,7 +113,7 @@ class SandboxConfig:
         ``unshare`` permitted); the results say whether it did.
     scrub : bool
         After the run, delete what a fresh sandbox uid left in the world-writable folders
-        (:mod:`contractive_mpc.grader.scrub`).
+        (:mod:`contractive_mpc.grader.isolation.scrub`).
     """
 
     timeout: float = 60.0
@@ -364,18 +362,23 @@ def _write_private(path: Path, data: bytes) -> None:
         f.write(data)
 
 
-def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | None = None) -> SandboxRun:
+def run_in_sandbox(submission, job: dict, config: SandboxConfig | None = None, *,
+                   program: str | os.PathLike) -> SandboxRun:
     """Run the harness on a submission and collect the channel messages and the output.
 
     Parameters
     ----------
-    submission : Submission
-        The file's name and bytes (:func:`contractive_mpc.grader.intake.read_file`); the child
-        gets a private copy in a folder of its own, never the grader's path to it.
+    submission : object with ``name`` (str) and ``data`` (bytes)
+        The file's name and bytes (e.g. :class:`contractive_mpc.grader.engine.intake.Submission`);
+        the child gets a private copy in a folder of its own, never the grader's path to it.
     job : dict
-        Exercise, handout, forbidden and allowed modules, code cells, instances (plain data).
+        What the harness reads (plain data): for the grader, exercise, handout, forbidden and
+        allowed modules, code cells, instances.
     config : SandboxConfig, optional
         Limits and isolation.
+    program : path-like
+        The harness: the Python file the child executes with ``-c`` (the grader's is
+        :data:`contractive_mpc.grader.engine.grading.HARNESS`).
 
     Returns
     -------
@@ -421,7 +424,7 @@ def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | No
         full_job = dict(job, token=token, submission=name, site_dirs=list(dirs), package_dir=package_dir(),
                         limits=dict(config.limits(), processes=config.processes if drop else 0))
         r_chan, w_chan = os.pipe()
-        harness = [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)]
+        harness = [python, "-I", "-S", "-B", "-u", "-c", Path(program).read_text(encoding="utf-8"), str(w_chan)]
         if is_root and (drop or net_ok):
             # The launcher drops to the sandbox user itself, after unshare (which needs root).
             command, kwargs = launcher_command(sys.executable, uid if drop else None, net_ok, harness), {}
