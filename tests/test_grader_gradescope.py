@@ -61,6 +61,7 @@ def test_one_command_builds_the_bundle_with_everything_gradescope_needs(bundle):
         run = zf.read("run_autograder").decode()
     assert f"--no-deps ./{wheel[0]}" in setup and "-r requirements.txt" in setup
     assert f"-I -m contractive_mpc.grader grade \"$ROOT/submission\" --assignment {NAME}" in run
+    assert "--hidden-visibility after_due_date --before-due public" in run  # the default: hidden means hidden
     assert bundle.size < 2 * 2**20, bundle.size  # the wheel and the key: small
 
 
@@ -183,3 +184,55 @@ def test_a_notebook_of_another_assignment_is_refused_with_a_clear_message(grades
     assert "tube_worst_case.ipynb is the 'tube_worst_case' homework" in res["output"]
     assert "but this is the 'pendulum_jacobians' assignment" in res["output"]
     assert "ImportError" not in res["output"]
+
+
+# ============================================================================ hidden means hidden
+def _subtotal(tests: list[dict], prefix: str) -> tuple[float, float]:
+    mine = [t for t in tests if t["name"].startswith(prefix)]
+    return sum(t["score"] for t in mine), sum(t["max_score"] for t in mine)
+
+
+def test_before_the_due_date_students_see_the_public_part_only(gradescope):
+    # The default of the bundle: the results file Gradescope reads shows the public checks and
+    # their subtotal at once; the hidden checks, their subtotal and the total only with the
+    # hidden tests (after_due_date), so resubmitting does not make the hidden checks an oracle.
+    res = _ok(gradescope["wrong"])
+    public, hidden = _subtotal(res["tests"], "Public"), _subtotal(res["tests"], "Hidden")
+    assert hidden[0] < hidden[1]  # the wrong answer loses hidden points: there is something to leak
+    assert res["visibility"] == "visible" and res["stdout_visibility"] == "hidden"
+    assert {t["visibility"] for t in res["tests"] if t["name"].startswith("Public")} == {"visible"}
+    assert {t["visibility"] for t in res["tests"] if t["name"].startswith("Hidden")} == {"after_due_date"}
+    assert f"public checks {public[0]:g} / {public[1]:g} points" in res["output"]
+    assert f"{hidden[0]:g} / {hidden[1]:g}" not in res["output"]
+    assert f"{res['score']:g} / {res['max_score']:g}" not in res["output"]
+    assert "shown, with the total, after the due date" in res["output"]
+    # The hidden points are in the score, which Gradescope shows once the hidden tests are visible.
+    assert res["score"] == pytest.approx(public[0] + hidden[0])
+
+
+@pytest.mark.parametrize("before_due", ["public", "nothing", "everything"])
+def test_what_students_see_before_the_due_date_is_an_option(before_due, tmp_path):
+    from contractive_mpc.grader.engine.grading import grade_to_file
+
+    sub = tmp_path / "hw.py"
+    sub.write_text("# assignment: pendulum_jacobians\n" + _wrong_answer())
+    out = tmp_path / "results.json"
+    grade_to_file(sub, NAME, out, trusted=True, before_due=before_due)
+    res = json.loads(out.read_text())
+    assert validate_results(res) == []
+    hidden = _subtotal(res["tests"], "Hidden")
+    shown = {t["visibility"] for t in res["tests"] if t["name"].startswith("Hidden")}
+    told = f"hidden checks {hidden[0]:g} / {hidden[1]:g}" in res["output"]
+    assert res["visibility"] == ("after_due_date" if before_due == "nothing" else "visible")
+    assert shown == ({"visible"} if before_due == "everything" else {"after_due_date"})
+    assert told == (before_due != "public")
+
+
+def test_hidden_checks_shown_at_once_need_before_due_everything(tmp_path):
+    from contractive_mpc.grader.engine.grading import grade_submission
+    from contractive_mpc.grader.errors import GraderUsageError
+
+    with pytest.raises(GraderUsageError, match="hidden_visibility: 'visible' shows the hidden checks at once"):
+        grade_submission(tmp_path / "x.py", NAME, hidden_visibility="visible")
+    with pytest.raises(GraderUsageError, match="before_due: expected one of public, nothing, everything"):
+        build_bundle(NAME, tmp_path / "a.zip", before_due="later")

@@ -44,6 +44,14 @@ from .homework.handouts import NAMES
 from .isolation.cmdline import ARGV_FD_OPTION, paths_visible, read_argv, reexec_without_paths
 
 _VISIBILITY = ("after_due_date", "hidden", "after_published", "visible")
+_BEFORE_DUE = ("public", "nothing", "everything")
+_BEFORE_DUE_HELP = ("what students see before the hidden checks become visible: 'public' (default) the public checks "
+                    "and their points only, the hidden subtotal and the total withheld; 'nothing' the whole result "
+                    "after the due date only; 'everything' every check and the total at once (practice sets)")
+
+
+def _before_due_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--before-due", choices=_BEFORE_DUE, default="public", help=_BEFORE_DUE_HELP)
 
 
 def _typed_errors(handler):
@@ -122,6 +130,7 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--out", type=Path, default=Path("results.json"), metavar="PATH",
                    help="results file (default: ./results.json)")
     _sandbox_options(p)
+    _before_due_option(p)
     p.set_defaults(func=cmd_grade, parser=p)
 
     p = subparsers.add_parser(
@@ -202,6 +211,7 @@ def add_instructor_parsers(subparsers) -> None:
                    help="address-space limit of a submission (default: 2048)")
     p.add_argument("--hidden-visibility", choices=_VISIBILITY, default="after_due_date",
                    help="Gradescope visibility of the hidden checks (default: after_due_date)")
+    _before_due_option(p)
     _key_option(p)
     p.set_defaults(func=cmd_gradescope, parser=p)
 
@@ -212,7 +222,7 @@ def cmd_grade(args) -> int:
     from .engine.grading import grade_to_file
 
     results = grade_to_file(args.submission, args.assignment, args.out, key=args.key, config=_config(args),
-                            hidden_visibility=args.hidden_visibility)
+                            hidden_visibility=args.hidden_visibility, before_due=args.before_due)
     extra = results.get("extra_data", {})
     name = extra.get("assignment") or args.assignment or "submission"
     if extra.get("graded", True) and not extra.get("grader_error"):
@@ -311,7 +321,8 @@ def cmd_gradescope(args) -> int:
     from .instructor.gradescope import build_bundle
 
     bundle = build_bundle(args.name, args.out, key=args.key, wheel=args.wheel, timeout=args.timeout,
-                          memory_mb=args.memory_mb, hidden_visibility=args.hidden_visibility)
+                          memory_mb=args.memory_mb, hidden_visibility=args.hidden_visibility,
+                          before_due=args.before_due)
     print(f"wrote {bundle.path} ({bundle.size // 1024} KiB): {', '.join(bundle.members)}")
     return 0
 

@@ -62,6 +62,16 @@ HARNESS = Path(__file__).resolve().parent / "harness.py"
 #: Visibility of the hidden checks in results.json unless told otherwise.
 DEFAULT_HIDDEN_VISIBILITY = "after_due_date"
 
+#: What students see of a result before the due date (``--before-due``):
+#: ``"public"``: the public checks, their points and the output about them; the hidden checks,
+#: their subtotal and so the total stay withheld until the hidden tests become visible
+#: (``hidden_visibility``, which must then not be ``"visible"``);
+#: ``"nothing"``: the whole result (score, output, tests) after the due date only;
+#: ``"everything"``: every test and both subtotals at once (practice sets; the hidden checks
+#: are then an oracle a student can query by resubmitting).
+BEFORE_DUE = ("public", "nothing", "everything")
+DEFAULT_BEFORE_DUE = "public"
+
 
 def public_instances(assignment: Assignment) -> list[dict]:
     """The public instances: the stored ones (what :func:`~contractive_mpc.grader.homework.public.check` uses)."""
@@ -213,10 +223,22 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
     return answers, missing, notes, instructor
 
 
-def _check_visibility(hidden_visibility: str) -> None:
+def check_visibility(hidden_visibility: str, before_due: str = DEFAULT_BEFORE_DUE) -> None:
+    """Refuse an unknown visibility, and hidden checks shown at once unless ``before_due="everything"``.
+
+    Raises
+    ------
+    GraderUsageError
+        Naming the argument.
+    """
     if hidden_visibility not in VISIBILITIES:
         raise GraderUsageError(f"hidden_visibility: expected one of {', '.join(VISIBILITIES)}, "
                                f"got {hidden_visibility!r}")
+    if before_due not in BEFORE_DUE:
+        raise GraderUsageError(f"before_due: expected one of {', '.join(BEFORE_DUE)}, got {before_due!r}")
+    if before_due != "everything" and hidden_visibility == "visible":
+        raise GraderUsageError(f"hidden_visibility: 'visible' shows the hidden checks at once, which "
+                               f"before_due={before_due!r} withholds; use before_due='everything' for that")
 
 
 def open_submission(path: str | os.PathLike, assignment: str | None) -> tuple[Submission, list]:
@@ -267,7 +289,7 @@ def _refused_results(message: str, a: Assignment | None, name: str | None, t0: f
 def grade_submission(submission: str | os.PathLike, assignment: str | None = None, *,
                      key: str | os.PathLike | AnswerKey | None = None, config: SandboxConfig | None = None,
                      hidden_visibility: str = DEFAULT_HIDDEN_VISIBILITY, seed: int | None = None,
-                     trusted: bool = False) -> dict:
+                     trusted: bool = False, before_due: str = DEFAULT_BEFORE_DUE) -> dict:
     """Grade one submission and return Gradescope's results object.
 
     Parameters
@@ -283,13 +305,16 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
     config : SandboxConfig, optional
         Limits and isolation of the sandbox.
     hidden_visibility : {"after_due_date", "hidden", "after_published", "visible"}
-        Gradescope visibility of the hidden checks.
+        Gradescope visibility of the hidden checks (``"visible"`` only with
+        ``before_due="everything"``).
     seed : int, optional
         Overrides the grader-side seed of the hidden instances.
     trusted : bool, optional
         Run the code in this process instead of the sandbox: only for the instructor's own
         files (reference, templates, wrong answers), to validate the checks quickly.
         Never for student work.
+    before_due : {"public", "nothing", "everything"}, optional
+        What students see before the hidden checks become visible (:data:`BEFORE_DUE`).
 
     Returns
     -------
@@ -301,10 +326,10 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
     Raises
     ------
     GraderUsageError
-        For an unknown ``assignment`` or ``hidden_visibility`` (before any work).
+        For an unknown ``assignment``, ``hidden_visibility`` or ``before_due`` (before any work).
     """
     t0 = time.monotonic()
-    _check_visibility(hidden_visibility)
+    check_visibility(hidden_visibility, before_due)
     if assignment is not None:
         check_name(assignment)
     if config is not None and not isinstance(config, SandboxConfig):
@@ -339,7 +364,7 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
         return failure_results(f"Grader error: cannot load assignment {assignment!r}: {exc}",
                                extra_data={"assignment": assignment, "grader_error": True, "graded": False})
     try:
-        return _grade(sub, refused_entries, a, config, hidden_visibility, seed, t0, trusted)
+        return _grade(sub, refused_entries, a, config, hidden_visibility, seed, t0, trusted, before_due)
     except Exception:
         return failure_results("Grader error (not caused by your submission): please tell the instructor.",
                                execution_time=time.monotonic() - t0, max_score=a.max_score,
@@ -401,7 +426,7 @@ def sandbox_job(a: Assignment, cells: list, instances: list[dict]) -> dict:
 
 
 def _grade(sub: Submission, refused_entries: list, a: Assignment, config: SandboxConfig, hidden_visibility: str,
-           seed, t0: float, trusted: bool) -> dict:
+           seed, t0: float, trusted: bool, before_due: str = DEFAULT_BEFORE_DUE) -> dict:
     notes_before = [f"Refused in the submission: {p}: {why}" for p, why in refused_entries[:20]]
     try:
         cells = code_cells(sub)
@@ -435,15 +460,25 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
     hid_cases = [c for c in cases if c.id.startswith("h")]
     tests, totals = [], {"public": [0.0, 0.0], "hidden": [0.0, 0.0]}
     for label, checks, group, visibility in (("public", a.public_checks, pub_cases, "visible"),
-                                             ("hidden", a.hidden_checks, hid_cases, hidden_visibility)):
+                                             ("hidden", a.hidden_checks, hid_cases,
+                                              "visible" if before_due == "everything" else hidden_visibility)):
         for outcome in run_checks(checks, group):
             tests.append(test_entry(f"{label.capitalize()}: {outcome.check.name}", outcome.score,
                                     outcome.check.points, outcome.message, visibility))
             totals[label][0] += outcome.score
             totals[label][1] += outcome.check.points
     score = totals["public"][0] + totals["hidden"][0]
-    head = (f"{a.name}: {score:g} / {a.max_score:g} points (public checks {totals['public'][0]:g} / "
-            f"{totals['public'][1]:g}, hidden checks {totals['hidden'][0]:g} / {totals['hidden'][1]:g}).")
+    if before_due == "public":
+        # The top-level output is shown at once: it names the public part only, so that resubmitting
+        # does not turn the hidden checks into an oracle (their tests carry hidden_visibility).
+        when = {"after_due_date": "after the due date", "after_published": "when the grades are published",
+                "hidden": "to the instructor only"}[hidden_visibility]
+        head = (f"{a.name}: public checks {totals['public'][0]:g} / {totals['public'][1]:g} points. The hidden "
+                f"checks ({_count(a.hidden_checks, totals['hidden'][1])}) are graded now and shown, with the "
+                f"total, {when}.")
+    else:
+        head = (f"{a.name}: {score:g} / {a.max_score:g} points (public checks {totals['public'][0]:g} / "
+                f"{totals['public'][1]:g}, hidden checks {totals['hidden'][0]:g} / {totals['hidden'][1]:g}).")
     parts = [head, *notes]
     if run.output_bytes:
         parts.append(f"---- output of your code ({run.output_bytes} bytes"
@@ -456,8 +491,15 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
              "review": review, "left_in_world_writable_folders": run.scrubbed, **instructor}
     if run.scrub_errors:
         extra["scrub_errors"] = run.scrub_errors
+    extra["before_due"] = before_due
     return make_results(tests, "\n\n".join(parts), execution_time=time.monotonic() - t0, extra_data=extra,
-                        max_score=a.max_score)
+                        max_score=a.max_score, visibility="after_due_date" if before_due == "nothing" else "visible")
+
+
+def _count(checks, points: float) -> str:
+    """``"1 check, 1 point"`` / ``"5 checks, 7 points"``: numbers with their nouns agreeing."""
+    n = len(checks)
+    return f"{n} check{'' if n == 1 else 's'}, {points:g} point{'' if points == 1 else 's'}"
 
 
 def grade_to_file(submission: str | os.PathLike, assignment: str | None, out: str | os.PathLike,

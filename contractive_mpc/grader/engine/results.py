@@ -90,7 +90,7 @@ def test_entry(name: str, score: float, max_score: float, output: str, visibilit
 
 
 def make_results(tests: list[dict], output: str, *, execution_time: float, extra_data: dict | None = None,
-                 max_score: float | None = None) -> dict:
+                 max_score: float | None = None, visibility: str = "visible") -> dict:
     """The whole results object.
 
     Parameters
@@ -105,19 +105,24 @@ def make_results(tests: list[dict], output: str, *, execution_time: float, extra
         Stored by Gradescope, not shown to students.
     max_score : float, optional
         The assignment's points; the sum of the tests' by default.
+    visibility : {"visible", "hidden", "after_due_date", "after_published"}, optional
+        Gradescope's top-level visibility: when students see the whole result (score,
+        output and tests); ``"visible"`` leaves it to each test's own visibility.
 
     Returns
     -------
     dict
     """
+    if visibility not in VISIBILITIES:
+        raise ValueError(f"visibility: expected one of {VISIBILITIES}, got {visibility!r}")
     total = sum(t["max_score"] for t in tests) if max_score is None else max_score
     return {
         "score": _points(sum(t["score"] for t in tests)),
         "max_score": _points(total),
         "execution_time": round(float(execution_time), 3),
         "output": truncate(output, MAX_OUTPUT),
-        "visibility": "visible",
-        "stdout_visibility": "hidden",
+        "visibility": visibility,
+        "stdout_visibility": "hidden",  # the grader's own log: for the instructor only
         "extra_data": dict(extra_data or {}),
         "tests": list(tests),
     }

@@ -45,6 +45,7 @@ from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
 from ..engine.assignment import check_name, load_assignment
+from ..engine.grading import DEFAULT_BEFORE_DUE, check_visibility
 from ..errors import GraderUsageError
 from ..isolation.safe_io import write_atomic
 from .key import AnswerKey
@@ -88,7 +89,7 @@ chmod go-w "$ROOT/results"          # the grader writes only into folders nobody
 cd /                                # and, with -I, never imports from the working folder
 "$PYTHON" -I -m contractive_mpc.grader grade "$ROOT/submission" --assignment {name} \\
     --key "$ROOT/source/grader_key" --out "$ROOT/results/results.json" \\
-    --timeout {timeout:g} --memory-mb {memory_mb} --hidden-visibility {visibility}
+    --timeout {timeout:g} --memory-mb {memory_mb} --hidden-visibility {visibility} --before-due {before_due}
 status=$?
 # A results file was written (graded, or refused with a message): Gradescope shows it.
 if [ -s "$ROOT/results/results.json" ]; then exit 0; fi
@@ -180,7 +181,7 @@ def _add(zf: zipfile.ZipFile, name: str, data: bytes | str, mode: int = 0o644) -
 def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
                  key: str | os.PathLike | AnswerKey | None = None, wheel: str | os.PathLike | None = None,
                  timeout: float = 120.0, memory_mb: int = 2048, hidden_visibility: str = "after_due_date",
-                 python: str = "3.11") -> Bundle:
+                 python: str = "3.11", before_due: str = DEFAULT_BEFORE_DUE) -> Bundle:
     """Build the Gradescope bundle of one exercise.
 
     Parameters
@@ -197,6 +198,9 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         The sandbox's limits on Gradescope.
     hidden_visibility : str, optional
         Visibility of the hidden checks.
+    before_due : {"public", "nothing", "everything"}, optional
+        What students see before the hidden checks become visible
+        (:data:`contractive_mpc.grader.engine.grading.BEFORE_DUE`).
     python : str, optional
         The Python version ``setup.sh`` installs.
 
@@ -210,6 +214,7 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         For an unknown exercise, a missing wheel, or a dependency without a pin.
     """
     check_name(name)
+    check_visibility(hidden_visibility, before_due)
     key = AnswerKey.locate(key)
     load_assignment(name, key)  # the key's exercise loads before anything is built
     if not re.fullmatch(r"\d+\.\d+", python):
@@ -228,7 +233,8 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         with zipfile.ZipFile(buf, "w") as zf:
             _add(zf, "setup.sh", SETUP_SH.format(python=python, wheel=wheel.name, name=name), 0o755)
             _add(zf, "run_autograder", RUN_AUTOGRADER.format(name=name, timeout=timeout, memory_mb=memory_mb,
-                                                             visibility=hidden_visibility), 0o755)
+                                                             visibility=hidden_visibility, before_due=before_due),
+                 0o755)
             _add(zf, "requirements.txt", "\n".join(requirements) + "\n")
             _add(zf, "README.md", README.format(name=name))
             _add(zf, wheel.name, wheel.read_bytes())
