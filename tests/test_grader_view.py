@@ -20,11 +20,12 @@ from pathlib import Path
 
 import pytest
 
-from contractive_mpc.grader import build, bwrap, sandbox
+from contractive_mpc.grader.engine.grading import grade_submission, load_assignment
 from contractive_mpc.grader.errors import SandboxUnavailableError
-from contractive_mpc.grader.grading import grade_submission, load_assignment
-from contractive_mpc.grader.key import AnswerKey
-from contractive_mpc.grader.sandbox import SandboxConfig
+from contractive_mpc.grader.instructor import build
+from contractive_mpc.grader.instructor.key import AnswerKey
+from contractive_mpc.grader.isolation import bwrap, sandbox
+from contractive_mpc.grader.isolation.sandbox import SandboxConfig
 
 REPO = Path(__file__).resolve().parents[1]
 ATTACK = REPO / "tests" / "grader_cases" / "adversarial" / "find_the_key.py"
@@ -182,7 +183,7 @@ def test_the_grade_command_says_what_to_do_instead_of_running_as_root(tmp_path):
     """The same through the command line: an error naming what to do, exit status 2, nothing run."""
     sub = tmp_path / f"{EXERCISE}.py"
     sub.write_text("import os\nprint('RAN AS', os.getuid())\n")
-    code = ("import sys\nfrom contractive_mpc.grader import sandbox\n"
+    code = ("import sys\nfrom contractive_mpc.grader.isolation import sandbox\n"
             "sandbox.sandbox_python = lambda *a, **k: None\n"
             "from contractive_mpc.grader.cli import main\nsys.exit(main(sys.argv[1:]))\n")
     r = subprocess.run([sys.executable, "-I", "-c", code, "grade", str(sub), "--assignment", EXERCISE, "--out",

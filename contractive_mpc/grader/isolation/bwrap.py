@@ -31,7 +31,7 @@ exits, the kernel kills every process left in the namespace. The network namespa
 for) has only its own loopback.
 
 Privileges: as root, bwrap keeps of its capabilities only ``CAP_SETUID`` and ``CAP_SETGID``,
-for the launcher (:mod:`~contractive_mpc.grader.launcher`) that drops to the sandbox user
+for the launcher (:mod:`~contractive_mpc.grader.isolation.launcher`) that drops to the sandbox user
 before it executes the harness. Not as root, bwrap makes a user namespace of its own (where
 the kernel allows unprivileged ones) and the child stays the grader's user, inside the same
 view.

@@ -14,7 +14,7 @@ What the sandbox is
   cannot be raised again): wall time (the grader kills the process group, and every
   process of the sandbox user, when it is exceeded), address space (``RLIMIT_AS``), CPU
   time, file size, open files, and, with a dedicated user, the number of processes.
-* **Its own view of the machine** (:mod:`~contractive_mpc.grader.bwrap`, where bubblewrap is
+* **Its own view of the machine** (:mod:`~contractive_mpc.grader.isolation.bwrap`, where bubblewrap is
   installed and the machine allows namespaces): a mount namespace in which only the
   interpreter, its packages, the grader's own ``contractive_mpc`` and the run's two folders
   are visible (``/tmp``, ``/var/tmp``, ``/dev/shm`` private and empty; no home folder, no other
@@ -35,7 +35,7 @@ no bubblewrap to show it read-only), :func:`plan` raises
 (:data:`NO_SANDBOX_USER`) instead of running the submission as root.
 
 Privileges are dropped without ``preexec_fn`` (unsafe in a threaded process such as a Dask
-worker): as root by the launcher (:mod:`~contractive_mpc.grader.launcher`), a separate tiny
+worker): as root by the launcher (:mod:`~contractive_mpc.grader.isolation.launcher`), a separate tiny
 program that unshares the network namespace and then sets the groups, gid and uid before it
 executes the harness; otherwise by ``Popen(user=, group=, extra_groups=[])``. The resource
 limits are set by the harness itself as soon as it has read the job.
@@ -50,7 +50,7 @@ results file or the grader's folders, and cannot see another submission's workin
 directory in ``grade-all`` (each run has its own uid). It has a network namespace of its
 own when ``unshare`` is permitted. After the run every process of that uid is killed, so
 nothing the submission forked survives to write later, and every file it left in the
-world-writable folders is deleted (:mod:`~contractive_mpc.grader.scrub`; in its own view it
+world-writable folders is deleted (:mod:`~contractive_mpc.grader.isolation.scrub`; in its own view it
 could write there only into its private copies). The interpreter is found by a probe run as
 the sandbox user, which must import numpy and the grader's own ``contractive_mpc`` (not
 another copy): in bubblewrap's view, the grader's own interpreter and venv, bound read-only at
@@ -88,16 +88,13 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-from . import bwrap
-from .errors import GraderUsageError, SandboxUnavailableError
-from .intake import Submission
+from ..errors import GraderUsageError, SandboxUnavailableError
+from . import SANDBOX_ENV, bwrap
 from .launcher import launcher_command, network_isolation
-from .public import SANDBOX_ENV
 from .scrub import scrub_uid
 
 #: Range of the per-run user and group ids used when the grader runs as root.
 UID_RANGE = (610_000, 630_000)
-_HARNESS = Path(__file__).resolve().parent / "harness.py"
 _PASS_THROUGH_ENV = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
 
 
@@ -133,12 +130,12 @@ class SandboxConfig:
         Give the child a network namespace of its own when the machine allows it (root, and
         ``unshare`` permitted; or bubblewrap's, see ``view``); the results say whether it did.
     view : bool
-        Give the child its own mount, PID, IPC and UTS namespaces (:mod:`~contractive_mpc.grader.bwrap`:
+        Give the child its own mount, PID, IPC and UTS namespaces (:mod:`~contractive_mpc.grader.isolation.bwrap`:
         it sees only the interpreter, its packages and its private copy) when bubblewrap is
         installed and the machine allows namespaces; the results say whether it did.
     scrub : bool
         After the run, delete what a fresh sandbox uid left in the world-writable folders
-        (:mod:`contractive_mpc.grader.scrub`).
+        (:mod:`contractive_mpc.grader.isolation.scrub`).
     """
 
     timeout: float = 60.0
@@ -321,7 +318,7 @@ def sandbox_python(drop: bool, dirs: tuple[str, ...], hidden: tuple[str, ...] | 
     dirs : tuple of str
         The grader's site-packages folders.
     hidden : tuple of str or None
-        With the view of :mod:`~contractive_mpc.grader.bwrap` (paths it must not show): the
+        With the view of :mod:`~contractive_mpc.grader.isolation.bwrap` (paths it must not show): the
         probe runs inside that view, where the grader's own interpreter is bound at a path the
         sandbox user can traverse. None: without the view.
 
@@ -385,7 +382,7 @@ class Plan:
     python : str
         Its interpreter.
     view : bool
-        It has the view of :mod:`~contractive_mpc.grader.bwrap` (own mount and PID namespaces).
+        It has the view of :mod:`~contractive_mpc.grader.isolation.bwrap` (own mount and PID namespaces).
     view_why : str
         Why not, when it has not (empty otherwise).
     net : bool
@@ -515,31 +512,41 @@ def _write_private(path: Path, data: bytes) -> None:
         f.write(data)
 
 
-def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | None = None) -> SandboxRun:
+def run_in_sandbox(submission, job: dict, config: SandboxConfig | None = None, *,
+                   program: str | os.PathLike, hidden: tuple[str, ...] = ()) -> SandboxRun:
     """Run the harness on a submission and collect the channel messages and the output.
 
     Parameters
     ----------
-    submission : Submission
-        The file's name and bytes (:func:`contractive_mpc.grader.intake.read_file`); the child
-        gets a private copy in a folder of its own, never the grader's path to it.
+    submission : object with ``name`` (str) and ``data`` (bytes)
+        The file's name and bytes (e.g. :class:`contractive_mpc.grader.engine.intake.Submission`);
+        the child gets a private copy in a folder of its own, never the grader's path to it.
     job : dict
-        Exercise, handout, forbidden and allowed modules, code cells, instances (plain data).
+        What the harness reads (plain data): for the grader, exercise, handout, forbidden and
+        allowed modules, code cells, instances.
     config : SandboxConfig, optional
         Limits and isolation.
+    program : path-like
+        The harness: the Python file the child executes with ``-c`` (the grader's is
+        :data:`contractive_mpc.grader.engine.grading.HARNESS`).
+    hidden : tuple of str, optional
+        Paths the child must never see (the grader's: the answer key): in bubblewrap's view no
+        folder that holds one is shown.
 
     Returns
     -------
     SandboxRun
+
+    Raises
+    ------
+    contractive_mpc.grader.errors.SandboxUnavailableError
+        Instead of running the submission as root (:func:`plan`).
     """
     config = SandboxConfig() if config is None else config
     is_root = hasattr(os, "geteuid") and os.geteuid() == 0
     dirs = tuple(site_dirs())
     own_package = package_dir()
-    # What the child must never see: the key (the package's own folder is blocked by the audit
-    # hook only, after the harness has loaded it).
-    hidden = tuple(b for b in job.get("blocked", ()) if os.path.realpath(b) != own_package)
-    p = plan(config, hidden)
+    p = plan(config, tuple(hidden))
     drop, python = p.drop, p.python
     uid = (config.uid if config.uid is not None else _fresh_uid()) if drop else None
     # Every process of a fresh uid is ours to kill, and its files ours to delete; a configured
@@ -569,7 +576,7 @@ def run_in_sandbox(submission: Submission, job: dict, config: SandboxConfig | No
                         limits=dict(config.limits(), processes=config.processes if drop else 0))
         r_chan, w_chan = os.pipe()
         fds.append(w_chan)
-        harness = [python, "-I", "-S", "-B", "-u", "-c", _HARNESS.read_text(encoding="utf-8"), str(w_chan)]
+        harness = [python, "-I", "-S", "-B", "-u", "-c", Path(program).read_text(encoding="utf-8"), str(w_chan)]
         kwargs: dict = {}
         if p.view:
             # bwrap makes the namespaces as root; the launcher inside drops to the sandbox user.
