@@ -60,6 +60,7 @@ def test_one_command_builds_the_bundle_with_everything_gradescope_needs(bundle):
         setup = zf.read("setup.sh").decode()
         run = zf.read("run_autograder").decode()
     assert f"--no-deps ./{wheel[0]}" in setup and "-r requirements.txt" in setup
+    assert "apt-get install -y -qq --no-install-recommends bubblewrap" in setup  # the sandbox's own view
     assert f"-I -m contractive_mpc.grader grade \"$ROOT/submission\" --assignment {NAME}" in run
     assert "--hidden-visibility after_due_date --before-due public" in run  # the default: hidden means hidden
     assert bundle.size < 2 * 2**20, bundle.size  # the wheel and the key: small

@@ -74,6 +74,10 @@ fi
 # The sandbox user must reach the interpreter and its packages, and nothing of the key.
 chmod -R go+rX /autograder/venv
 chmod 0700 /autograder/source/grader_key
+# bubblewrap gives each submission its own mount and PID namespaces where the container allows
+# them (docs/instructor.md); Gradescope's usually does not, and the grader then says so.
+{{ apt-get update -qq && apt-get install -y -qq --no-install-recommends bubblewrap; }} >/dev/null 2>&1 \\
+    || echo "setup.sh: bubblewrap could not be installed; the sandbox runs without a view of its own"
 chmod +x /autograder/source/run_autograder
 /autograder/venv/bin/python -I -m contractive_mpc.grader points {name} --key /autograder/source/grader_key
 """
