@@ -163,6 +163,26 @@ def test_a_killed_child_keeps_its_signal_through_bwrap():
     assert bwrap.returncode(0) == 0 and bwrap.returncode(4) == 4 and bwrap.returncode(None) is None
 
 
+def test_without_bubblewrap_the_results_say_the_sandbox_had_no_view(tmp_path, monkeypatch):
+    """Where bubblewrap is missing (or the machine refuses namespaces) each result says so, and why."""
+    monkeypatch.setattr(bwrap, "bwrap_path", lambda: None)
+    bwrap.available.cache_clear()
+    sandbox._plan.cache_clear()
+    sub = tmp_path / f"{EXERCISE}.py"
+    sub.write_text("print('hello')\n")
+    try:
+        res = grade_submission(sub, EXERCISE, config=CONFIG)
+    except SandboxUnavailableError as exc:  # as root from a 0700 checkout: refused, and said why
+        assert IS_ROOT and "bubblewrap is not installed" in str(exc), exc
+        return
+    finally:
+        bwrap.available.cache_clear()
+        sandbox._plan.cache_clear()
+    view = res["extra_data"]["view"]
+    assert view.startswith("no mount or PID namespace of its own") and "bubblewrap is not installed" in view, view
+    assert view in res["extra_data"]["isolation"] and "hello" in res["output"]
+
+
 # ============================================================================ item 8: never as root
 @pytest.mark.skipif(not IS_ROOT, reason="only a root grader could run a submission as root")
 def test_the_grader_refuses_rather_than_run_a_submission_as_root(tmp_path, monkeypatch):

@@ -2,7 +2,7 @@
 
 This module is course-agnostic: it knows paths, not exercises. When ``bwrap`` (Debian's
 ``bubblewrap``) is installed and the machine lets it create namespaces, the sandboxed child
-starts as ``bwrap --args FD`` and sees only this:
+starts as ``bwrap --args FD -- COMMAND`` and sees only this:
 
 * ``/usr`` (with the ``/bin``, ``/lib``, ``/lib64``, ``/sbin`` links of a merged ``/usr``) and
   the few files of ``/etc`` that the dynamic loader reads, read-only;
@@ -15,7 +15,7 @@ starts as ``bwrap --args FD`` and sees only this:
 * ``/tmp``, ``/var/tmp`` and ``/dev/shm``: private, empty, size-capped memory file systems
   (when the grader's own venv or package lies below one of them, as in a test's checkout, the
   way to it is there too, read-only);
-  ``/dev``: a minimal one (null, zero, random, ...); ``/proc``: its own PID namespace's.
+* ``/dev``: a minimal one (null, zero, random, ...); ``/proc``: its own PID namespace's.
 
 Nothing else: no ``/home``, ``/root``, ``/work``, ``/srv``, ``/run``, ``/sys``, no other
 checkout, no other student's file, and never the answer key: a folder that holds one of the
@@ -26,9 +26,10 @@ Processes: in the PID namespace the child sees only its own processes. Its pid 1
 reaper, whose command line is ``bwrap --args N -- <the launcher and the harness>``: the
 options (every bound path) are read from a memfd, so no path of the grader's but its
 interpreter's is in a command line the child can read, and the grader's own process is not in
-the namespace at all. When the reaper
-exits, the kernel kills every process left in the namespace. The network namespace (when asked
-for) has only its own loopback.
+the namespace at all. When the reaper exits, the kernel kills every process left in the
+namespace. bwrap's own two processes keep copies of the descriptors they pass on, so a pipe the
+child closes never reads as end-of-file in the grader (the sandbox watches the child's
+descriptors instead). The network namespace (when asked for) has only its own loopback.
 
 Privileges: as root, bwrap keeps of its capabilities only ``CAP_SETUID`` and ``CAP_SETGID``,
 for the launcher (:mod:`~contractive_mpc.grader.isolation.launcher`) that drops to the sandbox user
