@@ -80,12 +80,14 @@ How a submission is graded (:mod:`~contractive_mpc.grader.engine.grading`)
    :mod:`~contractive_mpc.grader.isolation.launcher`, :mod:`~contractive_mpc.grader.engine.harness`):
    ``python -I`` in a fresh folder holding only a private copy of the submission; wall-time,
    address-space, CPU, file and process limits; output captured with a size cap; as root, a
-   fresh unprivileged uid in a network namespace of its own. Inside, the import guard, the
-   guard's views in ``sys.modules`` and an audit hook keep the package's solving modules,
-   its files and the key closed, and no program can be started. The answers come back as
-   JSON lines tagged with a per-run token over a dedicated pipe; printed text is never read
-   as results, nothing is unpickled, and answers sent before a time-out or a crash keep
-   their points. Afterwards every process and every file of that uid in the world-writable
+   fresh unprivileged uid (never root: the grader refuses instead) in a network namespace of its
+   own; where bubblewrap can, its own mount and PID namespaces that show it only the
+   interpreter, its packages and its copy (:mod:`~contractive_mpc.grader.isolation.bwrap`).
+   Inside, the import guard, the guard's views in ``sys.modules`` and an audit hook keep the
+   package's solving modules, its files and the key closed, and no program can be started.
+   The answers come back as JSON lines tagged with a per-run token over a dedicated pipe;
+   printed text is never read as results, nothing is unpickled, and answers sent before a
+   time-out or a crash keep their points. Afterwards every process and every file of that uid in the world-writable
    folders is removed (:mod:`~contractive_mpc.grader.isolation.scrub`).
 5. The checks compare answers with the reference's in the grader's process, with the
    tolerances stated in each handout (numbers element-wise ``atol + rtol |expected|``).
