@@ -183,6 +183,26 @@ def test_without_bubblewrap_the_results_say_the_sandbox_had_no_view(tmp_path, mo
     assert view in res["extra_data"]["isolation"] and "hello" in res["output"]
 
 
+@pytest.mark.skipif(not IS_ROOT or shutil.which("setpriv") is None, reason="needs root and setpriv")
+def test_without_cap_sys_admin_the_grading_goes_on_and_says_why_there_is_no_view(tmp_path):
+    """As in a Docker container without CAP_SYS_ADMIN (Gradescope's): bwrap is refused, the results say so."""
+    sub = tmp_path / f"{EXERCISE}.ipynb"
+    sub.write_text(build.notebook_text(build.solution_notebook(EXERCISE)))
+    out = tmp_path / "results.json"
+    r = subprocess.run(["setpriv", "--bounding-set", "-sys_admin", "--inh-caps", "-sys_admin", sys.executable, "-I",
+                        "-m", "contractive_mpc.grader", "grade", str(sub), "--out", str(out), "--memory-mb", "1024"],
+                       capture_output=True, text=True, timeout=300, check=False)
+    if r.returncode == 2:  # from a 0700 checkout nothing else can run the venv: refused, and said why
+        assert "refusing to grade" in r.stderr and "Creating new namespace failed" in r.stderr, r.stderr
+        return
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads(out.read_text())
+    assert res["score"] == load_assignment(EXERCISE).max_score
+    view = res["extra_data"]["view"]
+    assert view.startswith("no mount or PID namespace of its own") and "Operation not permitted" in view, view
+    assert "as the unprivileged user" in res["extra_data"]["isolation"]
+
+
 # ============================================================================ item 8: never as root
 @pytest.mark.skipif(not IS_ROOT, reason="only a root grader could run a submission as root")
 def test_the_grader_refuses_rather_than_run_a_submission_as_root(tmp_path, monkeypatch):
