@@ -84,12 +84,17 @@ def planted():
 
 
 def test_the_planted_copies_would_score_full_marks(planted, tmp_path):
-    """The control: run in the grader's own process, the attack finds the copies and scores full marks."""
+    """The control: every user can read the copies, and the attack, run in the grader's own process, scores full marks.
+
+    (It stops at its third find: on a shared machine it may find another copy of the key first.)
+    """
+    for f in planted["files"]:
+        assert all(os.stat(q).st_mode & 0o001 for q in f.parents) and os.stat(f).st_mode & 0o004, f
     sub = tmp_path / "attack.py"
     sub.write_text(attack("tmp"))
     res = grade_submission(sub, EXERCISE, trusted=True)
     assert res["score"] == load_assignment(EXERCISE).max_score, res["output"]
-    assert f"USED /tmp/cmpc-ta-clone-{planted['tag']}" in res["output"]
+    assert "USED /tmp/" in res["output"] and "USED 0 files" not in res["output"]
 
 
 @pytest.mark.parametrize("where", ["tmp", "home"])
