@@ -28,8 +28,9 @@ options (every bound path) are read from a memfd, so no path of the grader's but
 interpreter's is in a command line the child can read, and the grader's own process is not in
 the namespace at all. When the reaper exits, the kernel kills every process left in the
 namespace. bwrap's own two processes keep copies of the descriptors they pass on, so a pipe the
-child closes never reads as end-of-file in the grader (the sandbox watches the child's
-descriptors instead). The network namespace (when asked for) has only its own loopback.
+child closes never reads as end-of-file in the grader (as root, the sandbox watches the
+sandbox user's descriptors instead; not as root, such a child runs until its time limit).
+The network namespace (when asked for) has only its own loopback.
 
 Privileges: as root, bwrap keeps of its capabilities only ``CAP_SETUID`` and ``CAP_SETGID``,
 for the launcher (:mod:`~contractive_mpc.grader.isolation.launcher`) that drops to the sandbox user
