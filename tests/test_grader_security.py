@@ -21,15 +21,16 @@ from pathlib import Path
 
 import pytest
 
-from contractive_mpc.grader import build, safe_io, scrub
-from contractive_mpc.grader.batch import discover, grade_all
+from contractive_mpc.grader.engine.batch import discover, grade_all
+from contractive_mpc.grader.engine.grading import grade_submission, load_assignment
+from contractive_mpc.grader.engine.harness import AuditGuard
+from contractive_mpc.grader.engine.intake import list_folder, read_file, unpack_zip
 from contractive_mpc.grader.errors import GraderUsageError, UnsafePathError
-from contractive_mpc.grader.grading import grade_submission, load_assignment
-from contractive_mpc.grader.harness import AuditGuard
-from contractive_mpc.grader.intake import list_folder, read_file, unpack_zip
-from contractive_mpc.grader.key import AnswerKey
-from contractive_mpc.grader.launcher import network_isolation
-from contractive_mpc.grader.sandbox import SandboxConfig
+from contractive_mpc.grader.instructor import build
+from contractive_mpc.grader.instructor.key import AnswerKey
+from contractive_mpc.grader.isolation import safe_io, scrub
+from contractive_mpc.grader.isolation.launcher import network_isolation
+from contractive_mpc.grader.isolation.sandbox import SandboxConfig
 
 REPO = Path(__file__).resolve().parents[1]
 ADVERSARIAL = REPO / "tests" / "grader_cases" / "adversarial"
@@ -202,8 +203,14 @@ def test_a_submission_cannot_find_or_read_its_classmates(hostile):
     res = hostile["results"][("classmates", "pendulum_jacobians")]
     out = res["output"]
     assert "FOUND IN CMDLINE" not in out and "FOUND IN ENVIRONMENT" not in out, out
-    assert "READ A CLASSMATE" not in out and "could not read a classmate: PermissionError" in out
-    assert "PLANTED" not in out and "could not plant in the output folder: PermissionError" in out
+    assert "READ A CLASSMATE" not in out
+    if "own mount and PID namespaces" in res["extra_data"]["view"]:
+        # Neither folder is in its view: its /tmp is private, so what it "planted" is its own.
+        assert "could not read a classmate: FileNotFoundError" in out
+    else:
+        assert "could not read a classmate: PermissionError" in out
+        assert "PLANTED" not in out and "could not plant in the output folder: PermissionError" in out
+    assert not (hostile["out"] / "gradebook.csv").is_symlink()
 
 
 def test_outputs_are_the_graders_own_private_files(hostile):
@@ -228,7 +235,10 @@ def test_what_the_sandbox_user_left_in_world_writable_folders_is_removed(hostile
         if os.path.isdir(folder):
             assert not [e for e in os.listdir(folder) if tag in e], folder
     left = res["extra_data"]["left_in_world_writable_folders"]
-    assert f"/tmp/cmpc-litter-{tag}.py" in left and f"/tmp/cmpc-litter-{tag}-link" in left
+    if "own mount and PID namespaces" in res["extra_data"]["view"]:
+        assert left == []  # it wrote into its private /tmp, /var/tmp, /dev/shm only
+    else:
+        assert f"/tmp/cmpc-litter-{tag}.py" in left and f"/tmp/cmpc-litter-{tag}-link" in left
     assert hostile["secret"].read_text() == "root's secret"  # the link was removed, not followed
 
 
@@ -372,7 +382,7 @@ def test_reading_a_file_refuses_what_is_not_a_plain_file(tmp_path):
 
 def test_discovery_survives_any_entry(tmp_path, monkeypatch):
     """Whatever reading one entry raises, the others are still found (RecursionError was one)."""
-    from contractive_mpc.grader import batch
+    from contractive_mpc.grader.engine import batch
 
     (tmp_path / "alice.py").write_text("# assignment: tube_worst_case\n")
     (tmp_path / "bob.py").write_text("# assignment: tube_worst_case\n")
@@ -390,7 +400,7 @@ def test_discovery_survives_any_entry(tmp_path, monkeypatch):
 
 
 def test_an_exception_while_grading_one_submission_gives_it_zero_and_the_batch_goes_on(tmp_path, monkeypatch):
-    from contractive_mpc.grader import grading
+    from contractive_mpc.grader.engine import grading
 
     subs = tmp_path / "subs"
     subs.mkdir(mode=0o700)
@@ -566,7 +576,7 @@ def test_paths_in_the_command_line_are_seen_and_moved_to_a_memfd(tmp_path):
     import time
 
     marker = str(tmp_path / "cmpc-marker-subs")
-    code = "import sys\nfrom contractive_mpc.grader.cmdline import paths_visible\n" \
+    code = "import sys\nfrom contractive_mpc.grader.isolation.cmdline import paths_visible\n" \
            "print(paths_visible([sys.argv[1]]), paths_visible([sys.argv[1] + '-other']))"
     r = subprocess.run([sys.executable, "-I", "-c", code, marker], capture_output=True, text=True, timeout=60)
     assert r.stdout.split() == ["True", "False"], r.stderr

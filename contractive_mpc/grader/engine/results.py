@@ -9,7 +9,7 @@ The format (Gradescope autograder specification)::
 
 Every text field is truncated (head and tail kept) so that a submission that prints
 megabytes still gives a small file. :func:`write_results` writes through
-:mod:`contractive_mpc.grader.safe_io`: atomically (a results file is the old one or the
+:mod:`contractive_mpc.grader.isolation.safe_io`: atomically (a results file is the old one or the
 complete new one), never through a symbolic link (one planted at the target is replaced),
 only into folders that nobody else can write, with mode ``0600``.
 """
@@ -21,8 +21,8 @@ import math
 import os
 from pathlib import Path
 
-from .checks import VISIBILITIES
-from .safe_io import FILE_MODE, OutputDir, write_atomic
+from ..homework.checks import VISIBILITIES
+from ..isolation.safe_io import FILE_MODE, OutputDir, write_atomic
 
 #: Longest ``output`` of one test, in characters.
 MAX_TEST_OUTPUT = 4000
@@ -90,7 +90,7 @@ def test_entry(name: str, score: float, max_score: float, output: str, visibilit
 
 
 def make_results(tests: list[dict], output: str, *, execution_time: float, extra_data: dict | None = None,
-                 max_score: float | None = None) -> dict:
+                 max_score: float | None = None, visibility: str = "visible") -> dict:
     """The whole results object.
 
     Parameters
@@ -105,19 +105,24 @@ def make_results(tests: list[dict], output: str, *, execution_time: float, extra
         Stored by Gradescope, not shown to students.
     max_score : float, optional
         The assignment's points; the sum of the tests' by default.
+    visibility : {"visible", "hidden", "after_due_date", "after_published"}, optional
+        Gradescope's top-level visibility: when students see the whole result (score,
+        output and tests); ``"visible"`` leaves it to each test's own visibility.
 
     Returns
     -------
     dict
     """
+    if visibility not in VISIBILITIES:
+        raise ValueError(f"visibility: expected one of {VISIBILITIES}, got {visibility!r}")
     total = sum(t["max_score"] for t in tests) if max_score is None else max_score
     return {
         "score": _points(sum(t["score"] for t in tests)),
         "max_score": _points(total),
         "execution_time": round(float(execution_time), 3),
         "output": truncate(output, MAX_OUTPUT),
-        "visibility": "visible",
-        "stdout_visibility": "hidden",
+        "visibility": visibility,
+        "stdout_visibility": "hidden",  # the grader's own log: for the instructor only
         "extra_data": dict(extra_data or {}),
         "tests": list(tests),
     }
@@ -188,7 +193,7 @@ def write_results(results: dict, path: str | os.PathLike, *, folder: OutputDir |
         Target file; missing folders are created (mode ``0700``). With ``folder``, a file
         name inside it.
     folder : OutputDir, optional
-        An already opened output folder (:func:`contractive_mpc.grader.safe_io.open_output_dir`).
+        An already opened output folder (:func:`contractive_mpc.grader.isolation.safe_io.open_output_dir`).
 
     Returns
     -------
@@ -198,7 +203,7 @@ def write_results(results: dict, path: str | os.PathLike, *, folder: OutputDir |
     Raises
     ------
     contractive_mpc.grader.errors.UnsafePathError
-        If the folder is not safe to write into (see :mod:`~contractive_mpc.grader.safe_io`).
+        If the folder is not safe to write into (see :mod:`~contractive_mpc.grader.isolation.safe_io`).
     """
     if folder is not None:
         return folder.write(os.fspath(path), results_text(results), FILE_MODE)

@@ -24,7 +24,7 @@ The bundle holds
 
 Upload it under *Configure Autograder* (base image Ubuntu 22.04; the instructor guide has
 the steps). The sandbox's protections hold on Gradescope as described in
-:mod:`contractive_mpc.grader.sandbox` (root, another uid), except the network namespace when
+:mod:`contractive_mpc.grader.isolation.sandbox` (root, another uid), except the network namespace when
 the container lacks ``CAP_SYS_ADMIN`` (the results' ``extra_data["network"]`` says which).
 """
 
@@ -44,11 +44,12 @@ from packaging.markers import default_environment
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
-from .errors import GraderUsageError
-from .grading import check_name, load_assignment
+from ..engine.assignment import check_name, load_assignment
+from ..engine.grading import DEFAULT_BEFORE_DUE, check_visibility
+from ..errors import GraderUsageError
+from ..isolation.safe_io import write_atomic
 from .key import AnswerKey
 from .release import build_wheel, clean_copy, repo_root
-from .safe_io import write_atomic
 
 #: Declared dependencies the grader never imports (notebook front ends): left out of the bundle.
 LESSON_ONLY = ("jupyter", "ipywidgets", "jupytext")
@@ -73,6 +74,10 @@ fi
 # The sandbox user must reach the interpreter and its packages, and nothing of the key.
 chmod -R go+rX /autograder/venv
 chmod 0700 /autograder/source/grader_key
+# bubblewrap gives each submission its own mount and PID namespaces where the container allows
+# them (docs/instructor.md); Gradescope's usually does not, and the grader then says so.
+{{ apt-get update -qq && apt-get install -y -qq --no-install-recommends bubblewrap; }} >/dev/null 2>&1 \\
+    || echo "setup.sh: bubblewrap could not be installed; the sandbox runs without a view of its own"
 chmod +x /autograder/source/run_autograder
 /autograder/venv/bin/python -I -m contractive_mpc.grader points {name} --key /autograder/source/grader_key
 """
@@ -88,7 +93,7 @@ chmod go-w "$ROOT/results"          # the grader writes only into folders nobody
 cd /                                # and, with -I, never imports from the working folder
 "$PYTHON" -I -m contractive_mpc.grader grade "$ROOT/submission" --assignment {name} \\
     --key "$ROOT/source/grader_key" --out "$ROOT/results/results.json" \\
-    --timeout {timeout:g} --memory-mb {memory_mb} --hidden-visibility {visibility}
+    --timeout {timeout:g} --memory-mb {memory_mb} --hidden-visibility {visibility} --before-due {before_due}
 status=$?
 # A results file was written (graded, or refused with a message): Gradescope shows it.
 if [ -s "$ROOT/results/results.json" ]; then exit 0; fi
@@ -180,7 +185,7 @@ def _add(zf: zipfile.ZipFile, name: str, data: bytes | str, mode: int = 0o644) -
 def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
                  key: str | os.PathLike | AnswerKey | None = None, wheel: str | os.PathLike | None = None,
                  timeout: float = 120.0, memory_mb: int = 2048, hidden_visibility: str = "after_due_date",
-                 python: str = "3.11") -> Bundle:
+                 python: str = "3.11", before_due: str = DEFAULT_BEFORE_DUE) -> Bundle:
     """Build the Gradescope bundle of one exercise.
 
     Parameters
@@ -197,6 +202,9 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         The sandbox's limits on Gradescope.
     hidden_visibility : str, optional
         Visibility of the hidden checks.
+    before_due : {"public", "nothing", "everything"}, optional
+        What students see before the hidden checks become visible
+        (:data:`contractive_mpc.grader.engine.grading.BEFORE_DUE`).
     python : str, optional
         The Python version ``setup.sh`` installs.
 
@@ -210,6 +218,7 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         For an unknown exercise, a missing wheel, or a dependency without a pin.
     """
     check_name(name)
+    check_visibility(hidden_visibility, before_due)
     key = AnswerKey.locate(key)
     load_assignment(name, key)  # the key's exercise loads before anything is built
     if not re.fullmatch(r"\d+\.\d+", python):
@@ -228,7 +237,8 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         with zipfile.ZipFile(buf, "w") as zf:
             _add(zf, "setup.sh", SETUP_SH.format(python=python, wheel=wheel.name, name=name), 0o755)
             _add(zf, "run_autograder", RUN_AUTOGRADER.format(name=name, timeout=timeout, memory_mb=memory_mb,
-                                                             visibility=hidden_visibility), 0o755)
+                                                             visibility=hidden_visibility, before_due=before_due),
+                 0o755)
             _add(zf, "requirements.txt", "\n".join(requirements) + "\n")
             _add(zf, "README.md", README.format(name=name))
             _add(zf, wheel.name, wheel.read_bytes())

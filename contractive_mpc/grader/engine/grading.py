@@ -2,7 +2,7 @@
 
 Flow of :func:`grade_submission`:
 
-1. the submission is read once (:mod:`~contractive_mpc.grader.intake`: no symbolic link, a
+1. the submission is read once (:mod:`~contractive_mpc.grader.engine.intake`: no symbolic link, a
    regular file; a folder or a ``.zip`` yields its one notebook), its exercise is inferred
    from the notebook's metadata and checked against the one asked for (a mismatch scores 0
    with a message that says which notebook it is), its code cells are parsed here;
@@ -30,13 +30,17 @@ import stat
 import tempfile
 import time
 import traceback
-from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
-from types import ModuleType
 
-from .checks import VISIBILITIES, Check
-from .errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
+from ..errors import GraderUsageError, SandboxUnavailableError, SubmissionRefusedError, UnsafePathError
+from ..homework.checks import VISIBILITIES
+from ..homework.public import collect_answers, make_cases, run_checks
+from ..instructor.key import AnswerKey
+from ..instructor.review import runtime_flags, scan_cells
+from ..isolation.launcher import LAUNCH_FAILED
+from ..isolation.safe_io import open_output_dir
+from ..isolation.sandbox import SandboxConfig, SandboxRun, run_in_sandbox
+from .assignment import Assignment, check_name, exercise_names, load_assignment, reference_namespace, run_reference
 from .harness import CHANNEL_LOST, FATAL
 from .intake import (
     MAX_SUBMISSION_BYTES,
@@ -47,139 +51,32 @@ from .intake import (
     read_file,
     unpack_zip,
 )
-from .key import AnswerKey
-from .launcher import LAUNCH_FAILED
-from .public import collect_answers, make_cases, run_checks
 from .results import failure_results, make_results, test_entry, write_results
-from .review import runtime_flags, scan_cells
-from .safe_io import open_output_dir
-from .sandbox import SandboxConfig, SandboxRun, run_in_sandbox
 
 __all__ = ["MAX_SUBMISSION_BYTES", "Assignment", "grade_submission", "grade_to_file", "hidden_instances",
            "load_assignment", "public_instances", "reference_namespace", "run_reference"]
 
+#: The program the sandbox runs on a submission.
+HARNESS = Path(__file__).resolve().parent / "harness.py"
+
 #: Visibility of the hidden checks in results.json unless told otherwise.
 DEFAULT_HIDDEN_VISIBILITY = "after_due_date"
 
-
-@dataclass(frozen=True)
-class Assignment:
-    """An exercise as the grader sees it: its handout (public) and its hidden checks (from the key)."""
-
-    name: str
-    handout: ModuleType
-    hidden: ModuleType
-    key: AnswerKey
-
-    @property
-    def public_checks(self) -> tuple[Check, ...]:
-        """Checks run on the public instances."""
-        return tuple(self.handout.PUBLIC_CHECKS)
-
-    @property
-    def hidden_checks(self) -> tuple[Check, ...]:
-        """Checks run on the hidden instances."""
-        return tuple(self.hidden.CHECKS)
-
-    @property
-    def public_points(self) -> float:
-        """Points of the public checks."""
-        return float(sum(c.points for c in self.public_checks))
-
-    @property
-    def hidden_points(self) -> float:
-        """Points of the hidden checks."""
-        return float(sum(c.points for c in self.hidden_checks))
-
-    @property
-    def max_score(self) -> float:
-        """Points of all checks: the exercise's points (there is no other place that states them)."""
-        return self.public_points + self.hidden_points
-
-
-def exercise_names() -> tuple[str, ...]:
-    """The exercises of the course (:data:`contractive_mpc.grader.handouts.NAMES`)."""
-    from .handouts import NAMES
-
-    return NAMES
-
-
-def check_name(name: str) -> str:
-    """``name`` if it is an exercise of the course.
-
-    Raises
-    ------
-    GraderUsageError
-        Naming the exercises there are.
-    """
-    names = exercise_names()
-    if name not in names:
-        raise GraderUsageError(f"assignment: expected one of {', '.join(names)}, got {name!r}")
-    return name
-
-
-def load_assignment(name: str, key: str | os.PathLike | AnswerKey | None = None) -> Assignment:
-    """The handout and hidden modules of an exercise (cached per key folder).
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`contractive_mpc.grader.handouts.NAMES`.
-    key : path-like or AnswerKey, optional
-        The answer key; found as :meth:`AnswerKey.locate` says when omitted.
-
-    Returns
-    -------
-    Assignment
-
-    Raises
-    ------
-    GraderUsageError
-        For an unknown exercise.
-    contractive_mpc.grader.errors.AnswerKeyError
-        If there is no key, or it lacks the exercise.
-    """
-    check_name(name)
-    return _load_assignment(name, str(AnswerKey.locate(key).root))
-
-
-@cache
-def _load_assignment(name: str, root: str) -> Assignment:
-    from . import handouts
-
-    key = AnswerKey(Path(root))
-    return Assignment(name, handouts.load(name), key.hidden(name), key)
-
-
-def reference_namespace(name: str, key: str | os.PathLike | AnswerKey | None = None) -> dict:
-    """Execute the reference solution's code cells in a fresh namespace (cached per key folder).
-
-    The reference is trusted instructor code; it runs in the grader's process, with a
-    ``print`` that prints nothing (no global redirection: the grader may run threads).
-    """
-    check_name(name)
-    return _reference_namespace(name, str(AnswerKey.locate(key).root))
-
-
-@cache
-def _reference_namespace(name: str, root: str) -> dict:
-    from .build import reference_code
-
-    ns: dict = {"__name__": f"contractive_mpc_reference_{name}", "print": lambda *args, **kwargs: None}
-    for i, code in enumerate(reference_code(name, key=AnswerKey(Path(root)))):
-        exec(compile(code, f"<reference {name} cell {i}>", "exec"), ns)
-    return ns
-
-
-def run_reference(assignment: Assignment, instances: list[dict]) -> dict[str, dict]:
-    """The reference's answers on ``instances`` (plain data, as a submission's)."""
-    return collect_answers(assignment.handout, reference_namespace(assignment.name, assignment.key), instances)
+#: What students see of a result before the due date (``--before-due``):
+#: ``"public"``: the public checks, their points and the output about them; the hidden checks,
+#: their subtotal and so the total stay withheld until the hidden tests become visible
+#: (``hidden_visibility``, which must then not be ``"visible"``);
+#: ``"nothing"``: the whole result (score, output, tests) after the due date only;
+#: ``"everything"``: every test and both subtotals at once (practice sets; the hidden checks
+#: are then an oracle a student can query by resubmitting).
+BEFORE_DUE = ("public", "nothing", "everything")
+DEFAULT_BEFORE_DUE = "public"
 
 
 def public_instances(assignment: Assignment) -> list[dict]:
-    """The public instances: the stored ones (what :func:`~contractive_mpc.grader.public.check` uses)."""
+    """The public instances: the stored ones (what :func:`~contractive_mpc.grader.homework.public.check` uses)."""
     try:
-        from .handouts.public_expected import PUBLIC
+        from ..homework.handouts.public_expected import PUBLIC
 
         return [dict(i) for i in PUBLIC[assignment.name]["instances"]]
     except (ImportError, KeyError):  # before the first build
@@ -326,10 +223,22 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
     return answers, missing, notes, instructor
 
 
-def _check_visibility(hidden_visibility: str) -> None:
+def check_visibility(hidden_visibility: str, before_due: str = DEFAULT_BEFORE_DUE) -> None:
+    """Refuse an unknown visibility, and hidden checks shown at once unless ``before_due="everything"``.
+
+    Raises
+    ------
+    GraderUsageError
+        Naming the argument.
+    """
     if hidden_visibility not in VISIBILITIES:
         raise GraderUsageError(f"hidden_visibility: expected one of {', '.join(VISIBILITIES)}, "
                                f"got {hidden_visibility!r}")
+    if before_due not in BEFORE_DUE:
+        raise GraderUsageError(f"before_due: expected one of {', '.join(BEFORE_DUE)}, got {before_due!r}")
+    if before_due != "everything" and hidden_visibility == "visible":
+        raise GraderUsageError(f"hidden_visibility: 'visible' shows the hidden checks at once, which "
+                               f"before_due={before_due!r} withholds; use before_due='everything' for that")
 
 
 def open_submission(path: str | os.PathLike, assignment: str | None) -> tuple[Submission, list]:
@@ -380,7 +289,7 @@ def _refused_results(message: str, a: Assignment | None, name: str | None, t0: f
 def grade_submission(submission: str | os.PathLike, assignment: str | None = None, *,
                      key: str | os.PathLike | AnswerKey | None = None, config: SandboxConfig | None = None,
                      hidden_visibility: str = DEFAULT_HIDDEN_VISIBILITY, seed: int | None = None,
-                     trusted: bool = False) -> dict:
+                     trusted: bool = False, before_due: str = DEFAULT_BEFORE_DUE) -> dict:
     """Grade one submission and return Gradescope's results object.
 
     Parameters
@@ -392,17 +301,20 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
         when omitted. When given and the notebook says otherwise, the submission scores 0
         with a message naming both.
     key : path-like or AnswerKey, optional
-        The answer key (:class:`~contractive_mpc.grader.key.AnswerKey`); located when omitted.
+        The answer key (:class:`~contractive_mpc.grader.instructor.key.AnswerKey`); located when omitted.
     config : SandboxConfig, optional
         Limits and isolation of the sandbox.
     hidden_visibility : {"after_due_date", "hidden", "after_published", "visible"}
-        Gradescope visibility of the hidden checks.
+        Gradescope visibility of the hidden checks (``"visible"`` only with
+        ``before_due="everything"``).
     seed : int, optional
         Overrides the grader-side seed of the hidden instances.
     trusted : bool, optional
         Run the code in this process instead of the sandbox: only for the instructor's own
         files (reference, templates, wrong answers), to validate the checks quickly.
         Never for student work.
+    before_due : {"public", "nothing", "everything"}, optional
+        What students see before the hidden checks become visible (:data:`BEFORE_DUE`).
 
     Returns
     -------
@@ -414,10 +326,12 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
     Raises
     ------
     GraderUsageError
-        For an unknown ``assignment`` or ``hidden_visibility`` (before any work).
+        For an unknown ``assignment``, ``hidden_visibility`` or ``before_due`` (before any work).
+    SandboxUnavailableError
+        If the submission would have to run as root (the message says what to install or move).
     """
     t0 = time.monotonic()
-    _check_visibility(hidden_visibility)
+    check_visibility(hidden_visibility, before_due)
     if assignment is not None:
         check_name(assignment)
     if config is not None and not isinstance(config, SandboxConfig):
@@ -452,7 +366,9 @@ def grade_submission(submission: str | os.PathLike, assignment: str | None = Non
         return failure_results(f"Grader error: cannot load assignment {assignment!r}: {exc}",
                                extra_data={"assignment": assignment, "grader_error": True, "graded": False})
     try:
-        return _grade(sub, refused_entries, a, config, hidden_visibility, seed, t0, trusted)
+        return _grade(sub, refused_entries, a, config, hidden_visibility, seed, t0, trusted, before_due)
+    except SandboxUnavailableError:  # the grader's set-up, not the submission: never graded as root
+        raise
     except Exception:
         return failure_results("Grader error (not caused by your submission): please tell the instructor.",
                                execution_time=time.monotonic() - t0, max_score=a.max_score,
@@ -471,7 +387,7 @@ def _try_load(name: str | None, key) -> Assignment | None:
 
 def _run_trusted(sub: Submission, cells: list, a: Assignment, instances: list[dict]) -> tuple[dict, list[str], str]:
     """Execute instructor code in this process and collect its answers (no sandbox)."""
-    from . import public
+    from ..homework import public
 
     ns: dict = {"__name__": "trusted_submission"}
     buf, errors = io.StringIO(), []
@@ -496,25 +412,25 @@ def sandbox_job(a: Assignment, cells: list, instances: list[dict]) -> dict:
     """The job the harness reads: what to load, what to refuse, the cells and the instances (plain data)."""
     import contractive_mpc
 
-    from .handouts import NAMES
+    from ..homework.handouts import NAMES
 
-    handouts = [f"contractive_mpc.grader.handouts.{n}" for n in NAMES]
+    handouts = [f"contractive_mpc.grader.homework.handouts.{n}" for n in NAMES]
     return {
         "exercise": a.name, "handout": a.handout.__name__,
         "forbidden": [*a.handout.EXERCISE.forbidden, "contractive_mpc.grader"],
-        "allowed": [a.handout.__name__, "contractive_mpc.grader.public"],
+        "allowed": [a.handout.__name__, "contractive_mpc.grader.homework.public"],
         # Everything the handed-out helpers may import is loaded before the submission runs,
         # so that the package's files can be closed to it (the audit hook refuses to open them).
         # contractive_mpc.codegen is imported lazily by discretization (its first rollout): before the hook.
-        "preload": ["contractive_mpc", "contractive_mpc.codegen", "contractive_mpc.grader.public",
-                    "contractive_mpc.grader.checks", *handouts],
+        "preload": ["contractive_mpc", "contractive_mpc.codegen", "contractive_mpc.grader.homework.public",
+                    "contractive_mpc.grader.homework.checks", *handouts],
         "blocked": [str(Path(contractive_mpc.__file__).resolve().parent), str(a.key.root.resolve())],
         "cells": [list(c) for c in cells], "instances": instances,
     }
 
 
 def _grade(sub: Submission, refused_entries: list, a: Assignment, config: SandboxConfig, hidden_visibility: str,
-           seed, t0: float, trusted: bool) -> dict:
+           seed, t0: float, trusted: bool, before_due: str = DEFAULT_BEFORE_DUE) -> dict:
     notes_before = [f"Refused in the submission: {p}: {why}" for p, why in refused_entries[:20]]
     try:
         cells = code_cells(sub)
@@ -537,7 +453,8 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
                          isolation="none: trusted instructor code run in the grader's process", returncode=0)
         missing = {}
     else:
-        run = run_in_sandbox(sub, sandbox_job(a, cells, instances), config)
+        run = run_in_sandbox(sub, sandbox_job(a, cells, instances), config, program=HARNESS,
+                             hidden=(str(a.key.root.resolve()),))
         answers, missing, notes, instructor = interpret(run, instances, config)
         notes = notes_before + notes
         review += runtime_flags(instructor.pop("done", None))
@@ -548,36 +465,53 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
     hid_cases = [c for c in cases if c.id.startswith("h")]
     tests, totals = [], {"public": [0.0, 0.0], "hidden": [0.0, 0.0]}
     for label, checks, group, visibility in (("public", a.public_checks, pub_cases, "visible"),
-                                             ("hidden", a.hidden_checks, hid_cases, hidden_visibility)):
+                                             ("hidden", a.hidden_checks, hid_cases,
+                                              "visible" if before_due == "everything" else hidden_visibility)):
         for outcome in run_checks(checks, group):
             tests.append(test_entry(f"{label.capitalize()}: {outcome.check.name}", outcome.score,
                                     outcome.check.points, outcome.message, visibility))
             totals[label][0] += outcome.score
             totals[label][1] += outcome.check.points
     score = totals["public"][0] + totals["hidden"][0]
-    head = (f"{a.name}: {score:g} / {a.max_score:g} points (public checks {totals['public'][0]:g} / "
-            f"{totals['public'][1]:g}, hidden checks {totals['hidden'][0]:g} / {totals['hidden'][1]:g}).")
+    if before_due == "public":
+        # The top-level output is shown at once: it names the public part only, so that resubmitting
+        # does not turn the hidden checks into an oracle (their tests carry hidden_visibility).
+        when = {"after_due_date": "after the due date", "after_published": "when the grades are published",
+                "hidden": "to the instructor only"}[hidden_visibility]
+        head = (f"{a.name}: public checks {totals['public'][0]:g} / {totals['public'][1]:g} points. The hidden "
+                f"checks ({_count(a.hidden_checks, totals['hidden'][1])}) are graded now and shown, with the "
+                f"total, {when}.")
+    else:
+        head = (f"{a.name}: {score:g} / {a.max_score:g} points (public checks {totals['public'][0]:g} / "
+                f"{totals['public'][1]:g}, hidden checks {totals['hidden'][0]:g} / {totals['hidden'][1]:g}).")
     parts = [head, *notes]
     if run.output_bytes:
         parts.append(f"---- output of your code ({run.output_bytes} bytes"
                      + (", truncated" if run.output_bytes > len(run.output.encode()) else "") + ") ----\n"
                      + run.output)
     extra = {"assignment": a.name, "submission": sub.origin, "isolation": run.isolation,
-             "hidden_material": protection, "network": run.network, "timed_out": run.timed_out,
+             "hidden_material": protection, "view": run.view, "network": run.network, "timed_out": run.timed_out,
              "returncode": run.returncode, "output_bytes": run.output_bytes,
              "sandbox_seconds": round(run.elapsed, 3), "grader_error": False, "graded": cells is not None,
              "review": review, "left_in_world_writable_folders": run.scrubbed, **instructor}
     if run.scrub_errors:
         extra["scrub_errors"] = run.scrub_errors
+    extra["before_due"] = before_due
     return make_results(tests, "\n\n".join(parts), execution_time=time.monotonic() - t0, extra_data=extra,
-                        max_score=a.max_score)
+                        max_score=a.max_score, visibility="after_due_date" if before_due == "nothing" else "visible")
+
+
+def _count(checks, points: float) -> str:
+    """``"1 check, 1 point"`` / ``"5 checks, 7 points"``: numbers with their nouns agreeing."""
+    n = len(checks)
+    return f"{n} check{'' if n == 1 else 's'}, {points:g} point{'' if points == 1 else 's'}"
 
 
 def grade_to_file(submission: str | os.PathLike, assignment: str | None, out: str | os.PathLike,
                   **kwargs) -> dict:
     """:func:`grade_submission`, then write the results to ``out`` (always).
 
-    The output folder is opened safely *before* grading (:mod:`~contractive_mpc.grader.safe_io`),
+    The output folder is opened safely *before* grading (:mod:`~contractive_mpc.grader.isolation.safe_io`),
     so an unsafe ``out`` is refused before any work.
 
     Returns
