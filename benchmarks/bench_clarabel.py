@@ -44,7 +44,7 @@ def record(scenario, n_steps: int | None):
     # qp_solver=None: every pass goes to Clarabel (with the QP-first screening most would not).
     ctrl = IteratedRobustNMPC(DiscreteModel(Quadcopter()), scenario.Q, scenario.R, horizon=3,
                               wind_bound=scenario.wind_bound, qp_solver=None)
-    program = ctrl._backend_impl.adapter  # backends.inplace.ClarabelInPlace
+    program = ctrl._backend_impl.adapter  # backends.clarabel_solver.ClarabelInPlace
     solves: list = []
     original = program.clarabel_data
 

@@ -58,7 +58,7 @@ def inputs(q, N, rng):
 def function_call_path(dm, x0, u, d):
     """rollout_jacobians as the package computed it before the buffer path: Function.__call__, .full(), reshape."""
     N, nx = u.shape[0], dm.nx
-    X, A, Bu, Bd = dm._mapped("rollout_jac", N)(x0, u.T, d.T)
+    X, A, Bu, Bd = dm.rollout_function(N)(x0, u.T, d.T)
     x = np.empty((N + 1, nx))
     x[0], x[1:] = x0, X.full().T
     return (x, *(M.full().reshape(nx, N, c).transpose(1, 0, 2) for M, c in ((A, nx), (Bu, dm.nu), (Bd, dm.nd))))
@@ -112,7 +112,7 @@ def section_levels(q, vm, levels, reps) -> None:
     from contractive_mpc import codegen
     from contractive_mpc.discretization import _StackedCall
 
-    fn = vm._mapped("rollout_jac", 3)
+    fn = vm.rollout_function(3)
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         source = codegen._generate(fn, Path(folder))

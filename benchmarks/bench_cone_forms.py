@@ -86,7 +86,7 @@ def fly(scenario, n_steps):
     """Fly the controller; at each solve that reaches Clarabel, solve the four forms. Returns the records."""
     from contractive_mpc import DiscreteModel, IteratedRobustNMPC, Quadcopter
     from contractive_mpc.algorithms.backends import CompiledProblem
-    from contractive_mpc.algorithms.backends.inplace import ClarabelInPlace
+    from contractive_mpc.algorithms.backends.clarabel_solver import ClarabelInPlace
     from contractive_mpc.simulation import simulate
 
     ctrl = IteratedRobustNMPC(DiscreteModel(Quadcopter()), scenario.Q, scenario.R, horizon=3,

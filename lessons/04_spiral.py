@@ -48,7 +48,8 @@ from contractive_mpc.simulation import simulate
 np.set_printoptions(precision=4, suppress=True, linewidth=110)
 # cvxpy warns "Solution may be inaccurate" when Clarabel stops at reduced accuracy. The package then
 # checks the point against every constraint before it uses it and keeps the solver status in the
-# result (contractive_mpc/algorithms/plain.py), so the warning adds nothing to a lesson.
+# result (`ConvexController.accept`, contractive_mpc/algorithms/base.py), so the warning adds nothing
+# to a lesson.
 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
 # CONTRACTIVE_MPC_FAST=1 shortens every closed loop (the test suite turns it on).
 print("fast mode:", settings.fast_mode())

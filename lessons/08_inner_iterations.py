@@ -259,7 +259,7 @@ assert np.allclose(u_star, one_pass.u, rtol=0, atol=1e-9)
 # %%
 import time
 
-from contractive_mpc.algorithms.plain import ACTIVE_DUAL_TOL
+from contractive_mpc.algorithms.base import ACTIVE_DUAL_TOL
 from contractive_mpc.scenarios import spiral_descent
 
 
@@ -368,7 +368,7 @@ print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previo
 #   solver leaves a multiplier on (15) of at most $8.7 \cdot 10^{-5}$ (Sec. 5.1; $7.9 \cdot 10^{-5}$ on Sec. 5.2), a
 #   residue of its stopping tolerance while (15) keeps a relative margin of $4 \cdot 10^{-4}$ or more; (21)'s
 #   multipliers where it binds on Sec. 5.1 are $1.1 \cdot 10^{-3}$ and more. `ACTIVE_DUAL_TOL` $= 10^{-4}$
-#   (`algorithms.plain`) lies between the two, so the log never counts (15) active there (lesson 6 reads the
+#   (`algorithms.base`) lies between the two, so the log never counts (15) active there (lesson 6 reads the
 #   margins). Under the hover reading with `"previous_pass"` it is another matter: the previous pass's cost is
 #   a tight bound, and (15) really binds. The log flags it at 118 steps of Sec. 5.1 and 56 of Sec. 5.2, with
 #   multipliers up to 1.3 and 25 (not a residue) and a relative margin below $10^{-5}$ at 81 and 55 of them;

@@ -51,7 +51,8 @@ from contractive_mpc.simulation import simulate
 np.set_printoptions(precision=4, suppress=True, linewidth=110)
 # cvxpy warns "Solution may be inaccurate" when Clarabel stops at reduced accuracy. The package then
 # checks the point against every constraint before it uses it and keeps the solver status in the
-# result (contractive_mpc/algorithms/plain.py), so the warning adds nothing to a lesson.
+# result (`ConvexController.accept`, contractive_mpc/algorithms/base.py), so the warning adds nothing
+# to a lesson.
 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
 # CONTRACTIVE_MPC_FAST=1 shortens every closed loop (the test suite turns it on).
 print("fast mode:", settings.fast_mode())
@@ -206,7 +207,7 @@ print(f"bound on stages 1..N: {res_stage1.status}, predicted roll {res_stage1.x[
 # the objective linearly, with no curvature. An active-set solver can cycle on such a problem (DAQP on
 # the whole QP, `solver_options={"condense": False}`, did so at 26 of 400 instants with a 0.05 rad bound
 # when it started from the last instant's working set); the package then repeats the solve once from a
-# cold start (`DAQP_RETRY_COLD` in `contractive_mpc/algorithms/backends/inplace.py`), and the default,
+# cold start (`DAQP_RETRY_COLD` in `contractive_mpc/algorithms/backends/daqp_solver.py`), and the default,
 # DAQP on the condensed QP, flew every instant. Any QP solver by name works here: try `solver="PIQP"`
 # (interior point) in `plain(...)` below and compare.
 
