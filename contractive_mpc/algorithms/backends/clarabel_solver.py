@@ -24,14 +24,10 @@ class ClarabelInPlace(InPlaceSolver):
     """Clarabel's ``DefaultSolver``, its data updated with ``update`` at every solve."""
 
     name = "CLARABEL"
-    # Clarabel's defaults (1e-8) declare "AlmostSolved" (cvxpy: optimal_inaccurate) on about
-    # 1 % of the Sec. 5.2 steps of the tube problem, whose residuals stall near 5e-8: measured
-    # on this package. 1e-7 is still far below anything the closed loop can feel.
-    # One step of iterative refinement instead of Clarabel's 10: 1.2-1.35x per cone solve with the
-    # same status on all 2359 recorded tube solves of both maneuvers (benchmarks/bench_clarabel.py,
-    # bench_cone_forms.py); in closed loop (contractive, tube, iterated; Sec. 5.1, Sec. 5.2 with and
-    # without gusts) the inputs moved by at most 5e-6 rad/s and the RMS error by less than 1e-9 m.
-    # None (refinement off) gave 35-49 inaccurate solves: not acceptable.
+    # Clarabel's defaults (1e-8) declare "AlmostSolved" (cvxpy: optimal_inaccurate) on some steps
+    # of the tube problem, whose residuals stall just above them; 1e-7 is still far below anything
+    # the closed loop can feel. One step of iterative refinement instead of Clarabel's 10 is faster
+    # with the same statuses; none at all is not acceptable. Measured: docs/design.md, "Facts measured".
     defaults = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "iterative_refinement_max_iter": 1}
 
     def __init__(self, compiled, options=None):

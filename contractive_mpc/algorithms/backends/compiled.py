@@ -3,9 +3,9 @@
 Why
 ---
 ``Problem.solve`` on a compiled DPP problem still re-applies the parameters through scipy's
-sparse constructors, builds a new solver and inverts cvxpy's reduction chain at every call:
-1-3 ms per solve for the N = 3 problems of this package, more than the solver's own time
-(measured in ``benchmarks/``). A receding-horizon controller solves the same problem
+sparse constructors, builds a new solver and inverts cvxpy's reduction chain at every call,
+which for the small problems of this package takes longer than the solver itself (measured:
+docs/design.md, "Facts measured"). A receding-horizon controller solves the same problem
 hundreds of times with new numbers only.
 
 How

@@ -6,8 +6,8 @@ The QP of every controller (problem (14), and the problem without its cones that
 QP-first screening solves) compiles to ``n = 120`` variables and 108 equality rows at
 N = 3 (initial state, LTV model (9), and one auxiliary definition per residual entry of
 the ``sum_squares`` terms), yet its decision space is only ``du``: 12 numbers and their
-24 bounds. Handed to DAQP whole, the equalities cost about 350 of its 366 µs a solve
-(DAQP's own active-set iterations on the reduced problem take 3 µs). Eliminating them
+24 bounds. Handed to DAQP whole, the equalities take nearly all of its time a solve
+(measured: docs/design.md, "Facts measured"). Eliminating them
 once per solve with triangular solves leaves a 12-variable dense QP.
 
 How
@@ -453,7 +453,7 @@ class CondensingPlan:
         return x, z, value
 
 
-#: What one more product costs in Python overhead, in multiply-adds of BLAS (about 3 µs).
+#: What one more product costs in Python overhead, in multiply-adds of BLAS (docs/design.md, "Facts measured").
 _GROUP_OVERHEAD = 50_000
 
 
@@ -556,16 +556,15 @@ class DaqpCondensed(InPlaceSolver):
     counts, measured): up to :attr:`MODEL_MAX_FREE` free variables a ``daqp.Model`` set up
     once and updated in place (its working set carries over), which saves the set-up of a
     fresh call; above it one ``daqp.solve`` per solve whose ``sense`` marks the constraints
-    active at the previous solve, because ``Model.update`` of ``H`` grows to three times a
-    fresh set-up (1.96 ms against 0.67 ms at 200 variables). benchmarks/bench_qp.py,
-    sections 1 and 2b. :meth:`reset` forgets the active set.
+    active at the previous solve, because ``Model.update`` of ``H`` grows beyond a fresh set-up
+    for large problems (benchmarks/bench_qp.py, sections 1 and 2b; the numbers in
+    docs/design.md, "Facts measured"). :meth:`reset` forgets the active set.
     """
 
     name = "DAQP"
     defaults = {**DaqpInPlace.defaults, "condense": True}
-    #: Largest number of free variables for the ``daqp.Model`` route (N = 12 for (14)): 5-10 %
-    #: faster per solve than ``daqp.solve`` at N <= 10 (12-40 free variables), 7-35 % slower
-    #: at N >= 20 (80 and more), measured in one run of benchmarks/bench_qp.py.
+    #: Largest number of free variables for the ``daqp.Model`` route (N = 12 for (14)), between
+    #: the horizons where it is faster and slower than ``daqp.solve`` (docs/design.md, "Facts measured").
     MODEL_MAX_FREE = 48
 
     def __init__(self, compiled, options=None):

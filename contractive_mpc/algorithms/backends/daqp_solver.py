@@ -17,9 +17,9 @@ from .adapter import InPlaceSolver, RawSolution, _unknown_options
 # DAQP exit flags (https://darnstrom.github.io/daqp/parameters), as cvxpy's interface maps them.
 #: DAQP exit flags after which a warm-started solve is repeated once from a cold start: -2
 #: (cycling) and -4 (iteration limit). With soft constraints (slacks with a linear penalty, a
-#: singular cost in their directions) the working set carried over from the last solve made
-#: DAQP cycle on the whole QP at 26 of 400 instants of Sec. 5.1 (roll bound 0.05 rad, w = 1e3,
-#: ``condense=False``); from a cold start 25 of them solved (measured; tests/test_daqp_retry.py).
+#: singular cost in their directions) the working set carried over from the last solve can make
+#: DAQP cycle on the whole QP, and a cold start then solves nearly all (measured: docs/design.md, decision 15;
+#: tests/test_daqp_retry.py).
 DAQP_RETRY_COLD = (-2, -4)
 
 _DAQP_STATUS = {1: cp.OPTIMAL, 2: cp.OPTIMAL, -1: cp.INFEASIBLE, -6: cp.INFEASIBLE, -3: cp.UNBOUNDED,

@@ -54,7 +54,7 @@ class ConeCheck:
 
 
 def generic_check(label: str, constraints: Sequence[cp.Constraint]) -> ConeCheck:
-    """A :class:`ConeCheck` by cvxpy's own evaluation (``Constraint.violation``, about 0.2 ms)."""
+    """A :class:`ConeCheck` by cvxpy's own evaluation, ``Constraint.violation`` (slower than a cone's numpy twin)."""
 
     def holds() -> bool:
         for con in constraints:
