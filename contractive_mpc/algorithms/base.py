@@ -98,6 +98,13 @@ class FixedAttribute:
 
     The problem is compiled for its solver and backend when the controller is built, so a
     later change would be silently ignored; instead it raises :class:`ProblemCompiledError`.
+
+    Parameters
+    ----------
+    stored : str
+        The instance attribute that holds the value.
+    doc : str
+        The attribute's documentation (":attr:`solver`" and the like show it).
     """
 
     def __init__(self, stored: str, doc: str):
@@ -117,11 +124,18 @@ class FixedAttribute:
 def assign(parameter: cp.Parameter, value) -> None:
     """Set a Parameter's value without cvxpy's validation.
 
-    ``parameter.value = ...`` checks shape, sign and finiteness at about 60 microseconds a
-    call, eight to eleven calls a solve. The values set here are computed by the package
-    from validated inputs, with the Parameter's shape, and the linearization is checked
-    finite once (:func:`~contractive_mpc.linearization.linearize_rollout`), so the check
-    would only repeat.
+    ``parameter.value = ...`` checks shape, sign and finiteness at every call, several calls
+    a solve (its cost: docs/design.md, "Facts measured"). The values set here are computed by
+    the package from validated inputs, with the Parameter's shape, and the linearization is
+    checked finite once (:func:`~contractive_mpc.linearization.linearize_rollout`), so the
+    check would only repeat.
+
+    Parameters
+    ----------
+    parameter : cvxpy.Parameter
+        The Parameter to set.
+    value : array_like
+        Its new value, of the Parameter's size (reshaped to its shape).
     """
     parameter.save_value(np.asarray(value, dtype=float).reshape(parameter.shape))
 
@@ -205,7 +219,18 @@ class ConvexController:
 
     @classmethod
     def compile_memory_mib(cls, horizon: int) -> float:
-        """Estimated peak memory (MiB) of compiling the problem at this horizon (measured fit)."""
+        """Estimated peak memory (MiB) of compiling the problem at this horizon (measured fit).
+
+        Parameters
+        ----------
+        horizon : int
+            Prediction horizon N.
+
+        Returns
+        -------
+        float
+            ``160 + compile_memory_quadratic * N**2`` (docs/design.md, "Facts measured").
+        """
         return 160.0 + cls.compile_memory_quadratic * horizon**2
 
     def __init__(self, model: DiscreteModel, Q, R, *, horizon: int = 3, terminal="dare", solver: str = "auto",
@@ -275,28 +300,91 @@ class ConvexController:
         return self.J
 
     def set_parameters(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray, bounds: PassBounds) -> None:
-        """Hook 5: set every Parameter for one pass around ``lin`` with these bounds."""
+        """Hook 5: set every Parameter for one pass around ``lin`` with these bounds.
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass (:meth:`linearize`).
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+        bounds : PassBounds
+            The right-hand sides of the contractive constraints (:meth:`bounds_at`).
+        """
         raise NotImplementedError(f"{type(self).__name__} must set its Parameters")
 
     def pass_fields(self, lin: Linearization) -> dict:
-        """Hook 6: values read off an accepted solution, besides ``u``, ``x``, ``J`` (none here)."""
+        """Hook 6: values read off an accepted solution, besides ``u``, ``x``, ``J`` (none here).
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass (:meth:`linearize`).
+
+        Returns
+        -------
+        dict
+            Stored in :attr:`PassOutcome.fields`; those named like a :class:`SolveResult` field
+            reach the instant's result.
+        """
         return {}
 
     def step_fields(self, u: np.ndarray, lin: Linearization, x: np.ndarray, d: np.ndarray,
                     outcome: PassOutcome | None) -> dict:
         """Hook 7: fields of the instant's result computed from the applied sequence ``u`` (none here).
 
-        ``lin`` is the linearization of the accepted pass (of the warm start at a fallback),
-        ``outcome`` the accepted pass or None at a fallback.
+        Parameters
+        ----------
+        u : numpy.ndarray, shape (N, nu)
+            The applied input sequence (the accepted pass's, or the warm start at a fallback).
+        lin : Linearization
+            The linearization of the accepted pass (of the warm start at a fallback).
+        x : numpy.ndarray, shape (nx,)
+            The instant's state.
+        d : numpy.ndarray, shape (N, nd)
+            The instant's disturbance estimate.
+        outcome : PassOutcome or None
+            The accepted pass, or None at a fallback.
+
+        Returns
+        -------
+        dict
+            Further :class:`SolveResult` fields.
         """
         return {}
 
     def warm_start(self, u_ref: np.ndarray) -> np.ndarray:
-        """The initial input sequence of an instant, (16) in :class:`~.plain.PlainNMPC`."""
+        """The initial input sequence of an instant, (16) in :class:`~.plain.PlainNMPC`.
+
+        Parameters
+        ----------
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, nu)
+        """
         raise NotImplementedError(f"{type(self).__name__} must give its warm start")
 
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
-        """The bounds of the contractive constraints for a pass around ``lin``: the costs of ``du = 0``."""
+        """The bounds of the contractive constraints for a pass around ``lin``: the costs of ``du = 0``.
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass (:meth:`linearize`).
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+
+        Returns
+        -------
+        PassBounds
+        """
         raise NotImplementedError(f"{type(self).__name__} must give the bounds of a pass")
 
     def equations(self) -> list[tuple[str, str, str]]:
@@ -495,9 +583,11 @@ class ConvexController:
         Parameters
         ----------
         x : numpy.ndarray, shape (nx,)
+            The state the prediction starts from.
         u : numpy.ndarray, shape (N, nu)
+            The input sequence predicted along.
         d : numpy.ndarray, shape (N, nd)
-            Checked arrays (:meth:`check_inputs`).
+            The disturbance estimate over the horizon; all three checked (:meth:`check_inputs`).
 
         Returns
         -------
@@ -515,8 +605,9 @@ class ConvexController:
         lin : Linearization
             From :meth:`linearize`.
         x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
         u_ref : numpy.ndarray, shape (N, nu)
-            The reference over the horizon.
+            The reference inputs over the horizon.
         bounds : PassBounds
             The right-hand sides of the contractive constraints (:meth:`bounds_at`).
 
@@ -572,7 +663,13 @@ class ConvexController:
                            solve_time=time.perf_counter() - start, **extra, **fields)
 
     def remember(self, result: SolveResult) -> None:
-        """Keep the instant's applied sequence: the next instant's warm start (16) shifts it."""
+        """Keep the instant's applied sequence: the next instant's warm start (16) shifts it.
+
+        Parameters
+        ----------
+        result : SolveResult
+            The instant's result (:meth:`conclude`).
+        """
         self._previous = result.u
 
     # ------------------------------------------------------------------ one solve
@@ -603,6 +700,15 @@ class ConvexController:
         (15) and (21) included, is verified to hold within :data:`FEASIBILITY_TOL`: such a
         point is a feasible input sequence, better in cost than the warm start, so falling
         back would only throw it away. Anything else falls back (Remark 3).
+
+        Parameters
+        ----------
+        status : str
+            cvxpy's status of the last solve.
+
+        Returns
+        -------
+        bool
         """
         if status == cp.OPTIMAL:
             return self.du.value is not None

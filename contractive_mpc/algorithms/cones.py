@@ -63,6 +63,15 @@ class ConeBound:
         """The multiplier of ``|r|^2 <= bound`` from the multiplier ``mu`` of the cone: ``mu / (2 sqrt(bound))``.
 
         The two Lagrangians have the same stationary point.
+
+        Parameters
+        ----------
+        mu : float
+            The cone's multiplier, as the solver reports it.
+
+        Returns
+        -------
+        float
         """
         return float(mu) / (2.0 * max(float(self.root.value), 1e-12))
 

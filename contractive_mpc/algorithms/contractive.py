@@ -40,9 +40,19 @@ from .plain import PlainNMPC
 class ContractiveNMPC(PlainNMPC):
     """Contractive NMPC, problem (17): (14) with ``J(k) <= J0(k)`` (15).
 
-    Takes the parameters of :class:`~contractive_mpc.algorithms.plain.PlainNMPC`;
     ``solver`` must handle second-order cones (CLARABEL by default; any installed cvxpy
     solver with SOC support).
+
+    Parameters
+    ----------
+    model : DiscreteModel
+        The discrete map used for prediction.
+    Q, R : array_like
+        The stage and input weights of the cost (12).
+    horizon, terminal, solver, solver_options, qp_solver, qp_solver_options, backend, warm_start : optional
+        As :class:`~contractive_mpc.algorithms.base.ConvexController` describes them (defaults
+        ``horizon=3``, ``terminal="dare"``, ``solver="auto"``, ``qp_solver="auto"``,
+        ``backend="auto"``, ``warm_start="paper"``), with the attributes.
     """
 
     name = "contractive"
@@ -56,6 +66,19 @@ class ContractiveNMPC(PlainNMPC):
         return groups
 
     def set_parameters(self, lin, x_ref, u_ref, bounds: PassBounds) -> None:
+        """The Parameters of (14) and the bound of (15), ``sqrt(J0)``.
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass.
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+        bounds : PassBounds
+            The right-hand sides of the contractive constraints; ``bounds.J0`` bounds (15).
+        """
         super().set_parameters(lin, x_ref, u_ref, bounds)
         assign(self.sqrt_J0, np.sqrt(bounds.J0))
 

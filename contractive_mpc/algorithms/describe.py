@@ -42,7 +42,17 @@ def _mentions(text: str, token: str) -> bool:
 
 
 def used_symbols(ctrl) -> list[tuple[str, str, str]]:
-    """``(code, LaTeX, meaning)`` of the :data:`SYMBOLS` the controller's printed equations use."""
+    """``(code, LaTeX, meaning)`` of the :data:`SYMBOLS` the controller's printed equations use.
+
+    Parameters
+    ----------
+    ctrl : ConvexController
+        The controller (its ``horizon`` and :meth:`~ConvexController.equations`).
+
+    Returns
+    -------
+    list of tuple of str
+    """
     text = " ".join(entry[2] for entry in _entries(ctrl))
     out = []
     for code, latex, meaning, marks in SYMBOLS:
@@ -53,7 +63,17 @@ def used_symbols(ctrl) -> list[tuple[str, str, str]]:
 
 
 def plain_groups(ctrl) -> list[tuple[str, str, str]]:
-    """``(label, LaTeX, text)`` of the cost (12) and the groups of problem (14)."""
+    """``(label, LaTeX, text)`` of the cost (12) and the groups of problem (14).
+
+    Parameters
+    ----------
+    ctrl : PlainNMPC
+        The controller (its horizon and weights).
+
+    Returns
+    -------
+    list of tuple of str
+    """
     N = ctrl.horizon
     return [
         ("(12) cost",
@@ -91,7 +111,17 @@ def _header(ctrl) -> str:
 
 
 def as_text(ctrl) -> str:
-    """Plain-text description of the controller's problem."""
+    """Plain-text description of the controller's problem.
+
+    Parameters
+    ----------
+    ctrl : ConvexController
+        The controller (its ``horizon`` and :meth:`~ConvexController.equations`).
+
+    Returns
+    -------
+    str
+    """
     lines = [_header(ctrl), "  minimize J(k) over du subject to:"]
     for label, _, text in _entries(ctrl):
         lines.append(f"  [{label}] {text}")
@@ -101,7 +131,17 @@ def as_text(ctrl) -> str:
 
 
 def as_markdown(ctrl) -> str:
-    """Markdown with LaTeX for a notebook."""
+    """Markdown with LaTeX for a notebook.
+
+    Parameters
+    ----------
+    ctrl : ConvexController
+        The controller (its ``horizon`` and :meth:`~ConvexController.equations`).
+
+    Returns
+    -------
+    str
+    """
     rows = [f"**{_header(ctrl)}**", "", r"$\min_{\tilde{\mathbf u}_k} \mathcal J(k)$ subject to", "",
             "| group | as in the paper |", "|---|---|"]
     for label, latex, text in _entries(ctrl):

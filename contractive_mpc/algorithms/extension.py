@@ -71,6 +71,11 @@ class ConstraintGroups(Mapping):
     ``ctrl.constraints["(15)"]`` is a tuple of cvxpy constraints; print one to see it, read its
     ``dual_value`` after a solve. To add a group use ``ctrl.add_constraint(label, rule)``:
     changing this mapping would not change the compiled problem, so it refuses.
+
+    Parameters
+    ----------
+    groups : dict of str to tuple of cvxpy.Constraint
+        The groups by label (copied).
     """
 
     def __init__(self, groups: dict[str, tuple]):
@@ -108,6 +113,7 @@ def build_group(label: str, rule: Callable[[Prediction], object], prediction: Pr
     rule : callable
         ``rule(prediction)`` returning a cvxpy constraint or a list of them.
     prediction : Prediction
+        The predicted trajectory the rule is stated on.
     soft : float or None
         Penalty weight of the slack (``None``: a hard constraint).
 

@@ -139,6 +139,22 @@ class IteratedRobustNMPC(TubeRobustNMPC):
         super().__init__(model, Q, R, **kwargs)
 
     def solve(self, x, x_ref, u_ref, d) -> SolveResult:
-        """One instant of Algorithm 2; see :func:`iterate`."""
+        """One instant of Algorithm 2; see :func:`iterate`.
+
+        Parameters
+        ----------
+        x : array_like, shape (nx,)
+            Current state ``x_{k|k}``.
+        x_ref : array_like, shape (N + 1, nx)
+            Reference states over the horizon.
+        u_ref : array_like, shape (N, nu)
+            Reference inputs over the horizon.
+        d : array_like, shape (N, nd)
+            Disturbance estimate over the horizon (footnote 1).
+
+        Returns
+        -------
+        SolveResult
+        """
         return iterate(self, x, x_ref, u_ref, d, max_iterations=self.max_iterations, tolerance=self.tolerance,
                        bounds=self.bounds)

@@ -42,9 +42,16 @@ from .result import SolveResult
 class PlainNMPC(ConvexController):
     """Plain NMPC by successive linearization, problem (14), Algorithm 1.
 
-    Parameters and attributes: those of :class:`~contractive_mpc.algorithms.base.ConvexController`
-    (``model, Q, R, horizon=3, terminal="dare", solver="auto", solver_options=None,
-    qp_solver="auto", qp_solver_options=None, backend="auto", warm_start="paper"``).
+    Parameters
+    ----------
+    model : DiscreteModel
+        The discrete map used for prediction.
+    Q, R : array_like
+        The stage and input weights of the cost (12).
+    horizon, terminal, solver, solver_options, qp_solver, qp_solver_options, backend, warm_start : optional
+        As :class:`~contractive_mpc.algorithms.base.ConvexController` describes them (defaults
+        ``horizon=3``, ``terminal="dare"``, ``solver="auto"``, ``qp_solver="auto"``,
+        ``backend="auto"``, ``warm_start="paper"``), with the attributes.
     """
 
     name = "plain"
@@ -86,6 +93,15 @@ class PlainNMPC(ConvexController):
         since the thrust column of ``B_u`` is ``2 b Omega``); under ``"hover"`` it is the
         reference input. At the first instant the reference input takes the place of the
         previous sequence (the last move is still the reading's).
+
+        Parameters
+        ----------
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, nu)
         """
         u0 = u_ref.copy() if self._previous is None else np.vstack([self._previous[1:], u_ref[-1:]])
         if self.warm_start_reading == "paper":
@@ -152,7 +168,19 @@ class PlainNMPC(ConvexController):
         self.u_ref = cp.Parameter((N, nu), name="u_ref", value=zeros((N, nu)))
 
     def set_parameters(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray, bounds: PassBounds) -> None:
-        """Every Parameter of (14) from the linearization ``lin`` (the plain problem has no bounds to set)."""
+        """Every Parameter of (14) from the linearization ``lin`` (the plain problem has no bounds to set).
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass.
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+        bounds : PassBounds
+            The bounds of the pass (unused by (14); the subclasses' constraints read them).
+        """
         N, nx = self.horizon, self.model.nx
         self._update_terminal(lin)
         assign(self.A_stack, lin.A.reshape(N * nx, nx))
@@ -180,12 +208,40 @@ class PlainNMPC(ConvexController):
 
     # ------------------------------------------------------------------ the cost in numpy
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
-        """The bound ``J0`` of (15) for a pass around ``lin``: the cost (12) of ``du = 0``."""
+        """The bound ``J0`` of (15) for a pass around ``lin``: the cost (12) of ``du = 0``.
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass.
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+
+        Returns
+        -------
+        PassBounds
+        """
         self._update_terminal(lin)
         return PassBounds(J0=self.nominal_cost(lin, x_ref, u_ref))
 
     def nominal_cost(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> float:
-        """Cost (12) of the linearization trajectory itself (``du = 0``); ``J0(k)`` at ``u^0``."""
+        """Cost (12) of the linearization trajectory itself (``du = 0``); ``J0(k)`` at ``u^0``.
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass.
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+
+        Returns
+        -------
+        float
+        """
         return quadratic_cost(lin.x - x_ref, lin.u - u_ref, self.Q, self.R, self.P)
 
     def cost_residual_value(self) -> np.ndarray:

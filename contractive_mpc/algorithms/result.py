@@ -103,6 +103,26 @@ class Controller(Protocol):
     horizon: int
     name: str
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Forget what the last run left behind (the warm start, solver state)."""
+        ...
 
-    def solve(self, x, x_ref, u_ref, d) -> SolveResult: ...
+    def solve(self, x, x_ref, u_ref, d) -> SolveResult:
+        """One instant: the input sequence to apply.
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (nx,)
+            Current state.
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            Reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            Reference inputs over the horizon.
+        d : numpy.ndarray, shape (N, nd)
+            Disturbance estimate over the horizon.
+
+        Returns
+        -------
+        SolveResult
+        """
+        ...

@@ -115,7 +115,20 @@ def outer_tube(lin: Linearization, remainder: RemainderBound, disturbance_radius
 
     The same recursion in the bound's block form (:meth:`RemainderBound.tube_widths`: every term
     linear in ``w`` or free of it formed for all stages at once); tested equal to the loop.
-    Parameters and returns as for :func:`outer_tube_recursion`.
+
+    Parameters
+    ----------
+    lin : Linearization
+        The LTV model.
+    remainder : RemainderBound
+        Bound of ``R_1``.
+    disturbance_radius : array_like, shape (N, nd)
+        ``rho_d`` at each stage.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N + 1, nx)
+        Half-widths ``w_i``, as :func:`outer_tube_recursion` gives them.
     """
     return remainder.tube_widths(lin.A, lin.B_d, disturbance_radius)
 
@@ -186,7 +199,25 @@ class TubeRobustNMPC(ContractiveNMPC):
         return np.concatenate([stages, [inputs, terminal]])
 
     def worst_case_cost(self, x, u, x_ref, u_ref, width) -> float:
-        """``J^Delta = |v|^2`` of a trajectory ``x``, ``u`` with tube half-widths ``width`` (module docstring)."""
+        """``J^Delta = |v|^2`` of a trajectory ``x``, ``u`` with tube half-widths ``width`` (module docstring).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (N + 1, nx)
+            The predicted states.
+        u : numpy.ndarray, shape (N, nu)
+            The inputs.
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+        width : numpy.ndarray, shape (N + 1, nx)
+            The tube's half-widths along ``x`` (:meth:`tube`).
+
+        Returns
+        -------
+        float
+        """
         return self._worst_case_cost(x - x_ref, u - u_ref, self._tube_weights(width))
 
     def _worst_case_cost(self, ex: np.ndarray, eu: np.ndarray, weights: np.ndarray) -> float:
@@ -196,7 +227,21 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     # ------------------------------------------------------------------ one pass
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
-        """``J0`` of (15) and ``J0^Delta`` of (21): the costs of ``du = 0`` around ``lin``."""
+        """``J0`` of (15) and ``J0^Delta`` of (21): the costs of ``du = 0`` around ``lin``.
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization of the pass.
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+            The reference states over the horizon.
+        u_ref : numpy.ndarray, shape (N, nu)
+            The reference inputs over the horizon.
+
+        Returns
+        -------
+        PassBounds
+        """
         J0 = super().bounds_at(lin, x_ref, u_ref).J0
         return PassBounds(J0=J0, J0_delta=self._worst_case_cost(lin.x - x_ref, lin.u - u_ref,
                                                                 self._tube_and_weights(lin)[1]))
@@ -218,7 +263,17 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     # ------------------------------------------------------------------ the tube
     def tube(self, lin: Linearization) -> np.ndarray:
-        """Half-widths (N + 1, nx) of the outer tube along ``lin`` (cached for the last one)."""
+        """Half-widths (N + 1, nx) of the outer tube along ``lin`` (cached for the last one).
+
+        Parameters
+        ----------
+        lin : Linearization
+            The linearization the tube (20) is taken along.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N + 1, nx)
+        """
         return self._tube_and_weights(lin)[0]
 
     def _tube_and_weights(self, lin: Linearization) -> tuple[np.ndarray, np.ndarray]:

@@ -211,6 +211,11 @@ class Comparison:
     def to_csv(self, folder) -> tuple[Path, Path]:
         """Write ``compare_runs.csv`` (one row per run) and ``compare_summary.csv`` into ``folder``, atomically.
 
+        Parameters
+        ----------
+        folder : str or os.PathLike
+            The folder to write into (created if missing).
+
         Returns
         -------
         tuple of pathlib.Path

@@ -127,7 +127,19 @@ class ResultStore:
         return len(self._finished)
 
     def finished(self, case: Case, *, load_run: bool = False):
-        """``(row, run or None)`` of a finished case, or ``None`` when it has not run."""
+        """``(row, run or None)`` of a finished case, or ``None`` when it has not run.
+
+        Parameters
+        ----------
+        case : Case
+            The case, by its key.
+        load_run : bool, optional
+            Also load the case's saved run (``SimulationResult``), when there is one.
+
+        Returns
+        -------
+        tuple of (dict, SimulationResult or None), or None
+        """
         row = self._finished.get(case.key)
         if row is None:
             return None
@@ -140,7 +152,17 @@ class ResultStore:
         return dict(row), run
 
     def add(self, case: Case, row: dict, run) -> None:
-        """Record a finished case: its run's log first, then its line (the line says it is done)."""
+        """Record a finished case: its run's log first, then its line (the line says it is done).
+
+        Parameters
+        ----------
+        case : Case
+            The case, by its key.
+        row : dict
+            The case's row of the results table.
+        run : SimulationResult or None
+            The closed-loop run, saved when the store keeps runs.
+        """
         if self.save_runs and run is not None:
             run.save(self._run_path(case))
         record = {"key": case.key, "case": case.settings(), "row": row}
@@ -151,7 +173,18 @@ class ResultStore:
             self.write_tables(list(self.rows.values()))
 
     def write_tables(self, rows: list[dict]) -> tuple[Path, Path]:
-        """Rewrite ``compare_runs.csv`` and ``compare_summary.csv`` atomically from ``rows``."""
+        """Rewrite ``compare_runs.csv`` and ``compare_summary.csv`` atomically from ``rows``.
+
+        Parameters
+        ----------
+        rows : list of dict
+            One row per finished case.
+
+        Returns
+        -------
+        tuple of pathlib.Path
+            The two files.
+        """
         self._last_tables = time.monotonic()
         return Comparison(rows).to_csv(self.folder)
 
