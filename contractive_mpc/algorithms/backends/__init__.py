@@ -76,6 +76,8 @@ def make_backend(problem: cp.Problem, cone_checks: Sequence[ConeCheck], *, solve
     solver_options, qp_solver_options : dict
         Settings of each solver.
     backend : {"auto", "direct", "cvxpy"}
+        ``"direct"``: in place (refused for a solver without an adapter); ``"cvxpy"``: through
+        ``Problem.solve``; ``"auto"``: in place when the solver has an adapter, else ``"cvxpy"``.
 
     Returns
     -------

@@ -24,7 +24,23 @@ from .compiled import CompiledProblem
 
 @dataclass
 class RawSolution:
-    """What one solve of the cone program gave, in cvxpy's conventions."""
+    """What one solve of the cone program gave, in cvxpy's conventions.
+
+    Parameters
+    ----------
+    status : str
+        cvxpy's status (``"optimal"``, ``"infeasible"``, ...).
+    x : numpy.ndarray or None
+        The primal point of the cone program, None without one.
+    z : numpy.ndarray or None
+        The multipliers of its rows, in cvxpy's signs, None without them.
+    value : float
+        The objective value (nan without a point).
+    iterations : int
+        The solver's iterations.
+    solver_time : float
+        Seconds spent in the solver (``time.perf_counter``).
+    """
 
     status: str
     x: np.ndarray | None
@@ -72,7 +88,15 @@ def _upper_triangle(P_pattern, n: int) -> tuple[np.ndarray | None, tuple[np.ndar
 
 
 class InPlaceSolver:
-    """Base of the adapters: a compiled problem, options checked, the solver built at the first solve."""
+    """Base of the adapters: a compiled problem, options checked, the solver built at the first solve.
+
+    Parameters
+    ----------
+    compiled : CompiledProblem
+        The problem compiled for this solver.
+    options : dict or None, optional
+        The solver's settings by name, over :attr:`defaults` (checked now).
+    """
 
     #: cvxpy's name of the solver.
     name = ""
@@ -87,11 +111,29 @@ class InPlaceSolver:
 
     @classmethod
     def check_options(cls, options: dict) -> None:
-        """Refuse unknown settings or values of the wrong type, naming them."""
+        """Refuse unknown settings or values of the wrong type, naming them.
+
+        Parameters
+        ----------
+        options : dict
+            The settings by name (the defaults and the user's).
+
+        Raises
+        ------
+        InvalidInputError
+            For a setting the solver does not have or a value it cannot take.
+        """
 
     def reset(self) -> None:
         """Forget the solver's state: the next solve builds it afresh (history independence)."""
         self._solver = None
 
     def solve(self) -> RawSolution:
+        """Update the solver's data from the Parameters now, solve, and return its answer.
+
+        Returns
+        -------
+        RawSolution
+            In cvxpy's sign conventions; :meth:`CompiledProblem.write` writes it back.
+        """
         raise NotImplementedError

@@ -21,7 +21,15 @@ _CLARABEL_UPDATE = {"presolve_enable": False, "input_sparse_dropzeros": False}
 
 
 class ClarabelInPlace(InPlaceSolver):
-    """Clarabel's ``DefaultSolver``, its data updated with ``update`` at every solve."""
+    """Clarabel's ``DefaultSolver``, its data updated with ``update`` at every solve.
+
+    Parameters
+    ----------
+    compiled : CompiledProblem
+        The problem compiled for this solver.
+    options : dict or None, optional
+        The solver's settings by name, over :attr:`defaults` (checked now).
+    """
 
     name = "CLARABEL"
     # Clarabel's defaults (1e-8) declare "AlmostSolved" (cvxpy: optimal_inaccurate) on some steps
@@ -72,7 +80,19 @@ class ClarabelInPlace(InPlaceSolver):
         return P_values, q, -A_values, b, offset
 
     def matrices(self, P_values, A_values) -> tuple[sp.csc_array, sp.csc_array]:
-        """Clarabel's ``P`` (upper triangle) and ``A`` as sparse matrices from their nonzeros."""
+        """Clarabel's ``P`` (upper triangle) and ``A`` as sparse matrices from their nonzeros.
+
+        Parameters
+        ----------
+        P_values : numpy.ndarray
+            The nonzeros of the upper triangle of ``P`` (:meth:`clarabel_data`).
+        A_values : numpy.ndarray
+            The nonzeros of ``-A`` (:meth:`clarabel_data`).
+
+        Returns
+        -------
+        tuple of scipy.sparse.csc_array
+        """
         c = self.compiled
         return (sp.csc_array((P_values, *self._P_upper_pattern), shape=(c.n, c.n)),
                 sp.csc_array((A_values, *c.A_pattern), shape=(c.m, c.n)))

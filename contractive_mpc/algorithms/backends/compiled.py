@@ -72,8 +72,11 @@ class ProgramData:
     P : scipy.sparse.csc_array, shape (n, n)
         The full symmetric quadratic term (both triangles), or None for a linear objective.
     q : numpy.ndarray, shape (n,)
+        The linear term of the objective.
     A : scipy.sparse.csc_array, shape (m, n)
+        The rows' coefficients.
     b : numpy.ndarray, shape (m,)
+        The rows' constants.
     offset : float
         Constant of the objective.
     """
@@ -251,7 +254,15 @@ class CompiledProblem:
         return primal, dual
 
     def write(self, x: np.ndarray, z: np.ndarray | None) -> None:
-        """Write a solution of the cone program into the Variables and the dual values."""
+        """Write a solution of the cone program into the Variables and the dual values.
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (n,)
+            The primal point.
+        z : numpy.ndarray, shape (m,) or None
+            The rows' multipliers in cvxpy's signs (None leaves the dual values as they are).
+        """
         for var, index, sign in self._primal_maps:
             var.save_value(sign * x[index])
         if z is not None:

@@ -342,6 +342,17 @@ class CondensingPlan:
     def condense(self, P_values, q, A_values, b):
         """The condensed QP of one instance.
 
+        Parameters
+        ----------
+        P_values : numpy.ndarray
+            The nonzeros of ``P`` in the compiled pattern.
+        q : numpy.ndarray, shape (n,)
+            The linear term.
+        A_values : numpy.ndarray
+            The nonzeros of ``A`` in the compiled pattern.
+        b : numpy.ndarray, shape (m,)
+            The rows' constants.
+
         Returns
         -------
         H : numpy.ndarray, shape (n_free, n_free)
@@ -559,6 +570,13 @@ class DaqpCondensed(InPlaceSolver):
     active at the previous solve, because ``Model.update`` of ``H`` grows beyond a fresh set-up
     for large problems (benchmarks/bench_qp.py, sections 1 and 2b; the numbers in
     docs/design.md, "Facts measured"). :meth:`reset` forgets the active set.
+
+    Parameters
+    ----------
+    compiled : CompiledProblem
+        The problem compiled for DAQP.
+    options : dict or None, optional
+        DAQP's settings by name and ``condense``, over :attr:`defaults` (checked now).
     """
 
     name = "DAQP"

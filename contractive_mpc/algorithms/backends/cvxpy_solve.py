@@ -16,6 +16,7 @@ class CvxpySolve:
     Parameters
     ----------
     problem : cvxpy.Problem
+        The problem (DPP).
     solver : str
         Any installed cvxpy solver that can take the problem.
     options : dict
@@ -31,6 +32,12 @@ class CvxpySolve:
         """Nothing is kept between solves (cvxpy warm starts are off)."""
 
     def solve(self) -> SolveOutcome:
+        """``Problem.solve`` once; a solver's exception is a failed solve, not an error.
+
+        Returns
+        -------
+        SolveOutcome
+        """
         start = time.perf_counter()
         try:
             with warnings.catch_warnings():

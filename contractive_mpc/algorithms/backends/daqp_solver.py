@@ -27,7 +27,15 @@ _DAQP_STATUS = {1: cp.OPTIMAL, 2: cp.OPTIMAL, -1: cp.INFEASIBLE, -6: cp.INFEASIB
 
 
 class DaqpInPlace(InPlaceSolver):
-    """DAQP's ``Model`` workspace, set up once and updated at every solve (dense data)."""
+    """DAQP's ``Model`` workspace, set up once and updated at every solve (dense data).
+
+    Parameters
+    ----------
+    compiled : CompiledProblem
+        The problem compiled for this solver.
+    options : dict or None, optional
+        The solver's settings by name, over :attr:`defaults` (checked now).
+    """
 
     name = "DAQP"
     # Primal tolerance 1e-9 instead of DAQP's 1e-6 (a bound may otherwise be violated by

@@ -15,6 +15,7 @@ class DirectSolve:
     Parameters
     ----------
     problem : cvxpy.Problem
+        The problem (DPP).
     solver : str
         A key of :data:`~contractive_mpc.algorithms.backends.inplace.IN_PLACE_SOLVERS`.
     options : dict
@@ -43,6 +44,12 @@ class DirectSolve:
         self.adapter.reset()
 
     def solve(self) -> SolveOutcome:
+        """Solve in place, write the Variables and dual values; a solver's exception is a failed solve.
+
+        Returns
+        -------
+        SolveOutcome
+        """
         try:
             raw = self.adapter.solve()
         except (KeyboardInterrupt, SystemExit):

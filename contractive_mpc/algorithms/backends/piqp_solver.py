@@ -15,7 +15,15 @@ from .adapter import InPlaceSolver, RawSolution, _check_settings_object, _csc_pt
 
 
 class PiqpInPlace(InPlaceSolver):
-    """PIQP's sparse solver, set up once and updated at every solve."""
+    """PIQP's sparse solver, set up once and updated at every solve.
+
+    Parameters
+    ----------
+    compiled : CompiledProblem
+        The problem compiled for this solver.
+    options : dict or None, optional
+        The solver's settings by name, over :attr:`defaults` (checked now).
+    """
 
     name = "PIQP"
     defaults = {"eps_abs": 1e-9, "eps_rel": 1e-9}

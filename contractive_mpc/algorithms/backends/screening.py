@@ -54,7 +54,19 @@ class ConeCheck:
 
 
 def generic_check(label: str, constraints: Sequence[cp.Constraint]) -> ConeCheck:
-    """A :class:`ConeCheck` by cvxpy's own evaluation, ``Constraint.violation`` (slower than a cone's numpy twin)."""
+    """A :class:`ConeCheck` by cvxpy's own evaluation, ``Constraint.violation`` (slower than a cone's numpy twin).
+
+    Parameters
+    ----------
+    label : str
+        The group's label.
+    constraints : sequence of cvxpy.Constraint
+        The group's cone constraints.
+
+    Returns
+    -------
+    ConeCheck
+    """
 
     def holds() -> bool:
         for con in constraints:
@@ -90,6 +102,12 @@ class Screened:
         self.full.reset()
 
     def solve(self) -> SolveOutcome:
+        """The QP; the whole problem only when a cone check fails at the QP's point (module docstring).
+
+        Returns
+        -------
+        SolveOutcome
+        """
         first = self.qp.solve()
         if first.status == cp.OPTIMAL and all(check.holds() for check in self.checks):
             for check in self.checks:
