@@ -8,7 +8,7 @@ Run from the repository root::
 1. Record: the iterated controller (Algorithm 2 around problem (22), N = 3, the package's defaults but
    ``qp_solver=None``, so that every pass reaches Clarabel) flies Sec. 5.1 (``climb_forward_land(0)``) and
    Sec. 5.2 (``spiral_descent(0)``); every Clarabel solve of the tube problem is recorded as the data the
-   in-place adapter (``backends.inplace.ClarabelInPlace``) hands Clarabel (P, q, A, b; the sparsity patterns
+   in-place adapter (``backends.clarabel_solver.ClarabelInPlace``) hands Clarabel (P, q, A, b; the sparsity patterns
    and cones are fixed per controller).
 2. Replay: the recorded problems are solved again, in order, by one ``clarabel.DefaultSolver`` per setting
    that is updated in place before each solve (exactly what the adapter does), with the package's

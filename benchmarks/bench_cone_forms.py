@@ -11,7 +11,7 @@ screening, Clarabel on the cone program) flies Sec. 5.1 (``climb_forward_land(0)
 Parameters are handed, right after the package's own solve, to Clarabel in four forms, interleaved:
 
 ``as compiled``
-    the package's problem as cvxpy compiles it (``backends.inplace.ClarabelInPlace``, its settings:
+    the package's problem as cvxpy compiles it (``backends.clarabel_solver.ClarabelInPlace``, its settings:
     ``iterative_refinement_max_iter = 1``);
 ``refinement 10``
     the same data with Clarabel's own default, 10 refinement steps (``bench_clarabel.py`` for the range);
