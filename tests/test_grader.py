@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from contractive_mpc.grader import cli
-from contractive_mpc.grader.engine import results
+from contractive_mpc.grader.engine import grading, results
 from contractive_mpc.grader.engine.batch import Job, discover, grade_all
 from contractive_mpc.grader.engine.grading import (
     grade_submission,
@@ -61,6 +61,10 @@ def require_separate_user(res: dict) -> None:
 # 1 GiB is plenty for numpy + cvxpy + casadi and makes the memory bomb quick.
 CONFIG = SandboxConfig(timeout=30.0, memory_mb=1024)
 TIME_LIMIT = 6.0
+#: The wall-time limit of the per-cell and per-call cases: room for the imports of a loaded machine
+#: and two stopped calls; and what the sandbox gives one cell and one call under it.
+WIDE_LIMIT = 20.0
+CELL_SECONDS, CALL_SECONDS = grading.CELL_FRACTION * WIDE_LIMIT, grading.CALL_FRACTION * WIDE_LIMIT
 
 
 def _load_wrong_answers():
@@ -68,7 +72,13 @@ def _load_wrong_answers():
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)
-    return module.WRONG
+    # And the key's own (grader_key/<name>/wrong.py, as new-exercise writes): the suite checks
+    # what validate checks, on the same wrong answers.
+    from contractive_mpc.grader.instructor.wrong_answers import kept_wrong_answers
+
+    keyed = [module.Wrong(w.assignment, w.name, w.mistake, w.replace, fails=()) for name in NAMES
+             for w in kept_wrong_answers(name, repo=REPO / "no-suite")]
+    return (*module.WRONG, *keyed)
 
 
 WRONG = _load_wrong_answers()
@@ -428,6 +438,47 @@ def test_public_check_does_nothing_inside_the_sandbox(capsys, monkeypatch):
     assert capsys.readouterr().out == ""
 
 
+# ============================================================================ messages
+def test_the_reference_gets_no_warning_about_what_the_handout_hands_out(capsys):
+    # pendulum_jacobians hands out PendulumParameters from a forbidden module: the reference's
+    # `params = PendulumParameters()` is not a forbidden use (it printed one three times).
+    handout = load("pendulum_jacobians")
+    assert public.forbidden_uses(handout, reference_namespace("pendulum_jacobians")) == []
+    from contractive_mpc.models.pendulum import Pendulum
+
+    ns = dict(reference_namespace("pendulum_jacobians"), Pendulum=Pendulum)
+    assert public.forbidden_uses(handout, ns) == [
+        "`Pendulum` comes from contractive_mpc.models.pendulum, which cannot be imported while grading this exercise."]
+    for part in ("a", "b", "c"):  # three check cells: the warning once
+        public.check("pendulum_jacobians", ns, part=part)
+    assert capsys.readouterr().out.count("Warning: `Pendulum` comes from") == 1
+
+
+def test_an_abort_is_reported_as_an_abort():
+    text = grading._ended(-6, CONFIG)  # SIGABRT
+    assert "aborted (SIGABRT: os.abort()" in text and "a C library gave up" not in text
+    assert f"the memory limit is {CONFIG.memory_mb} MiB" in text
+
+
+def test_numbers_and_their_nouns_agree():
+    from contractive_mpc.grader.homework.checks import counted
+
+    assert [counted(n, "point") for n in (0, 0.5, 1, 2)] == ["0 points", "0.5 points", "1 point", "2 points"]
+
+
+def test_an_error_names_the_code_cell_as_jupyter_shows_it(tmp_path):
+    nb = {"cells": [{"cell_type": "markdown", "source": "# Title"},
+                    {"cell_type": "code", "source": "x = 1"},
+                    {"cell_type": "markdown", "source": "text"},
+                    {"cell_type": "code", "source": "def f():\n    return 1 / 0\nf()"}],
+          "metadata": {"contractive_mpc": {"assignment": "pendulum_jacobians"}}, "nbformat": 4, "nbformat_minor": 5}
+    sub = tmp_path / "pendulum_jacobians.ipynb"
+    sub.write_text(json.dumps(nb))
+    res = grade_submission(sub, "pendulum_jacobians", config=CONFIG)
+    assert "code cell 2 (cell 4): ZeroDivisionError: division by zero (in f, code cell 2 (cell 4), line 2)" \
+        in res["output"]
+
+
 # ============================================================================ the harness, in pieces
 def test_harness_reads_the_code_cells_of_a_notebook_and_drops_ipython_lines():
     from contractive_mpc.grader.engine.harness import read_cells
@@ -437,7 +488,8 @@ def test_harness_reads_the_code_cells_of_a_notebook_and_drops_ipython_lines():
                     {"cell_type": "code", "source": "%%bash\nls\n"},
                     {"cell_type": "code", "source": "%%time\ny = 2"}]}
     cells = read_cells("hw.ipynb", json.dumps(nb))
-    assert [name for name, _ in cells] == ["<cell 2>", "<cell 3>", "<cell 4>"]
+    # Named as Jupyter shows them: the code cells counted alone, and among all cells.
+    assert [name for name, _ in cells] == ["<code cell 1 (cell 2)>", "<code cell 2 (cell 3)>", "<code cell 3 (cell 4)>"]
     ns: dict = {}
     for name, code in cells:
         exec(compile(code, name, "exec"), ns)
@@ -716,13 +768,18 @@ def test_without_a_separate_user_only_the_audit_hook_keeps_the_key_closed(tmp_pa
 @pytest.fixture(scope="module")
 def timed(tmp_path_factory):
     d = tmp_path_factory.mktemp("timed")
-    jobs = []
-    for case in ("infinite_loop", "loop_in_part_c"):
-        assignment, text = adversarial_source(case)
-        (d / f"{case}.py").write_text(text)
-        jobs.append(Job(case, str(d / f"{case}.py"), assignment))
-    return grade_all(jobs=jobs, out_dir=d / "grades", workers=2,
-                     config=SandboxConfig(timeout=TIME_LIMIT, memory_mb=1024))
+    batches = []
+    for cases, limit in ((("infinite_loop",), TIME_LIMIT), (("loop_in_part_c", "hung_last_cell", "hangs_once"),
+                                                             WIDE_LIMIT)):
+        jobs = []
+        for case in cases:
+            assignment, text = adversarial_source(case)
+            (d / f"{case}.py").write_text(text)
+            jobs.append(Job(case, str(d / f"{case}.py"), assignment))
+        batches.append(grade_all(jobs=jobs, out_dir=d / f"grades-{limit:g}", workers=2,
+                                 config=SandboxConfig(timeout=limit, memory_mb=1024)))
+    batches[0].results.update(batches[1].results)
+    return batches[0]
 
 
 def test_infinite_loop_is_stopped_at_the_time_limit(timed):
@@ -740,8 +797,32 @@ def test_a_part_that_never_returns_costs_only_its_own_points(timed):
             assert not passed(t) and "time limit" in t["output"]
         else:
             assert passed(t), t
-    assert "while it was running" in by_name(res)["Public: (c) rk4_jacobians matches the reference on the public "
-                                               "instances"]["output"]
+    message = by_name(res)["Public: (c) rk4_jacobians matches the reference on the public instances"]["output"]
+    assert f"`rk4_jacobians` did not return within its time limit of {CALL_SECONDS:g} s" in message
+    # Twice stopped, the function is not called again: its other instances say why.
+    assert any("not called: two earlier calls of `rk4_jacobians` ran out" in t["output"]
+               for t in res["tests"] if "(c)" in t["name"])
+    assert res["extra_data"]["timed_out"] is False  # the per-call limits stopped it, not the wall-time limit
+
+
+def test_a_hung_cell_keeps_the_points_of_what_answered(timed):
+    res = timed.results[("hung_last_cell", "pendulum_jacobians")]
+    assert res["score"] == res["max_score"] and res["extra_data"]["timed_out"] is False
+    # The cell is named (a .py file's cells by the file and their lines, a notebook's by their numbers).
+    assert "Ran out of time: hung_last_cell.py (stopped; the cells after it still ran)" in res["output"]
+    assert re.search(rf"did not finish within its time limit of {CELL_SECONDS:g} s and was stopped \(in <module>, "
+                     r"hung_last_cell.py, line \d+\)", res["output"]), res["output"]
+
+
+def test_one_hung_call_costs_its_checks_only(timed):
+    res = timed.results[("hangs_once", "pendulum_jacobians")]
+    lost = [t for t in res["tests"] if not passed(t)]
+    assert lost and all("euler_jacobians" in t["name"] or "(b)" in t["name"] for t in lost)
+    assert res["score"] == res["max_score"] - sum(t["max_score"] for t in lost) > 0
+    assert len(lost) < len([t for t in res["tests"] if "(b)" in t["name"]])  # its other instances still count
+    assert all(f"`euler_jacobians` did not return within its time limit of {CALL_SECONDS:g} s on this instance "
+               "and was stopped (in euler_jacobians, hangs_once.py, line " in t["output"] for t in lost)
+    assert "Ran out of time: `euler_jacobians` on 1 instance (those calls score zero" in res["output"]
 
 
 # ============================================================================ command line

@@ -236,3 +236,72 @@ def test_hidden_checks_shown_at_once_need_before_due_everything(tmp_path):
         grade_submission(tmp_path / "x.py", NAME, hidden_visibility="visible")
     with pytest.raises(GraderUsageError, match="before_due: expected one of public, nothing, everything"):
         build_bundle(NAME, tmp_path / "a.zip", before_due="later")
+
+
+# ============================================================================ setup.sh on an image without Python 3.11
+@pytest.mark.parametrize("image_has_python", [False, True], ids=["ubuntu-22.04", "with-python3.11"])
+def test_setup_installs_python_3_11_when_the_image_lacks_it(bundle, tmp_path, image_has_python):
+    """setup.sh as Gradescope runs it, with python3.11 absent from PATH and apt stubbed.
+
+    Nothing is installed: apt-get and add-apt-repository log their arguments, the python3.11
+    that ``apt-get install`` "installs" makes a venv whose python logs pip and runs this
+    interpreter for the grader's own check (``points``) at the end of setup.sh.
+    """
+    import shutil
+
+    root, bin_, pending, log = tmp_path / "autograder", tmp_path / "bin", tmp_path / "pending", tmp_path / "calls.log"
+    for d in (bin_, pending, tmp_path / "tools"):
+        d.mkdir()
+    with zipfile.ZipFile(bundle.path) as zf:
+        zf.extractall(root / "source")
+    for tool in ("bash", "chmod", "cp", "mkdir"):  # PATH holds these and the stubs: no python3.11
+        os.symlink(shutil.which(tool), tmp_path / "tools" / tool)
+
+    def script(path: Path, body: str) -> None:
+        path.write_text(f"#!/bin/bash\necho \"{path.name} $*\" >> {log}\n{body}\n")
+        os.chmod(path, 0o755)
+
+    venv_python = (f'if [ "$1" = -m ] && [ "$2" = pip ]; then exit 0; fi\n'
+                   f'exec {sys.executable} "$@"')
+    script(pending / "python3.11", 'if [ "$1" = -m ] && [ "$2" = venv ]; then mkdir -p "$3/bin"; '
+                                   f'cp {pending / "venv-python"} "$3/bin/python"; fi')
+    script(pending / "venv-python", venv_python)
+    script(bin_ / "apt-get", f'if [ "$1" = install ] && [[ " $* " == *" python3.11 "* ]]; then '
+                             f'cp {pending / "python3.11"} {bin_}/; fi')
+    script(bin_ / "add-apt-repository", "")
+    if image_has_python:
+        shutil.copy(pending / "python3.11", bin_ / "python3.11")
+    env = {"PATH": f"{bin_}:{tmp_path / 'tools'}", "CMPC_AUTOGRADER_ROOT": str(root), "HOME": str(tmp_path)}
+    r = subprocess.run(["/bin/bash", str(root / "source" / "setup.sh")], env=env, capture_output=True, text=True,
+                       timeout=300, check=False)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    calls = log.read_text().splitlines()
+    apt = [c for c in calls if c.startswith(("apt-get", "add-apt-repository"))]
+    if image_has_python:
+        assert apt == []
+    else:
+        assert apt == ["apt-get update", "apt-get install -y --no-install-recommends software-properties-common",
+                       "add-apt-repository -y ppa:deadsnakes/ppa", "apt-get update",
+                       "apt-get install -y --no-install-recommends python3.11 python3.11-venv"]
+    wheel = next(m for m in bundle.members if m.endswith(".whl"))
+    assert f"python3.11 -m venv {root / 'venv'}" in calls
+    assert ("venv-python -m pip install --disable-pip-version-check -q -r requirements.txt" in calls
+            and f"venv-python -m pip install --disable-pip-version-check -q --no-deps ./{wheel}" in calls)
+    assert f"{NAME}: {load_assignment(NAME).max_score:g} points" in r.stdout  # the grader loaded its key
+    assert stat.S_IMODE(os.stat(root / "source" / "grader_key").st_mode) == 0o700
+
+
+def test_wheel_option_takes_the_folder_release_wrote(tmp_path):
+    from contractive_mpc.grader.errors import GraderUsageError
+    from contractive_mpc.grader.instructor.gradescope import _wheel_in
+
+    dist = tmp_path / "dist"
+    dist.mkdir()
+    for v in ("0.0.9", metadata.version("contractive_mpc")):
+        (dist / f"contractive_mpc-{v}-py3-none-any.whl").write_bytes(b"")
+    # Two wheels (what `dist/contractive_mpc-*.whl` expanded to, which --wheel refused): this version's.
+    assert _wheel_in(dist, REPO).name == f"contractive_mpc-{metadata.version('contractive_mpc')}-py3-none-any.whl"
+    (dist / f"contractive_mpc-{metadata.version('contractive_mpc')}-py3-none-any.whl").unlink()
+    (dist / "contractive_mpc-0.0.8-py3-none-any.whl").write_bytes(b"")
+    with pytest.raises(GraderUsageError, match="--wheel: expected one wheel of contractive_mpc"):
+        _wheel_in(dist, REPO)

@@ -61,7 +61,15 @@ def guide(tmp_path_factory):
                                text=True, timeout=900, check=False)
             runs[(heading.split(".")[0], i)] = r
             assert r.returncode == 0, f"{heading}, block {i}:\n{block}\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
-    return {"repo": repo, "runs": runs}
+            if heading.startswith("1.") and i == 0:  # what section 7 removes again
+                handouts = repo / "contractive_mpc" / "grader" / "homework" / "handouts"
+                after_1 = {"course": (handouts / "_course.py").read_text(),
+                           "handout": (handouts / f"{NEW}.py").is_file(),
+                           "key": sorted(p.name for p in (repo / "grader_key" / NEW).iterdir()),
+                           "notebook": (repo / "lessons" / "homework" / f"{NEW}.ipynb").read_text()}
+            if heading.startswith("2.") and i == 1:
+                after_1["readme_after_2"] = (repo / "lessons" / "homework" / "README.md").read_text()
+    return {"repo": repo, "runs": runs, "env": env, "after_1": after_1}
 
 
 def _edit_points(repo: Path) -> None:
@@ -75,22 +83,22 @@ def _edit_points(repo: Path) -> None:
 def test_the_guide_has_a_command_for_every_step():
     headings = [h for h, blocks in sections() if blocks]
     for step in ("Add an exercise", "Change points", "Validate", "Release the handouts", "Grade a folder",
-                 "Gradescope bundle"):
+                 "Gradescope bundle", "Remove an exercise"):
         assert any(step in h for h in headings), step
     assert all(line.startswith(("python -I -m contractive_mpc.grader", "chmod"))
                for _, blocks in sections() for b in blocks for line in b.splitlines() if line.strip())
 
 
 def test_add_an_exercise_makes_a_gradable_exercise(guide):
-    repo = guide["repo"]
-    assert (repo / "contractive_mpc" / "grader" / "homework" / "handouts" / f"{NEW}.py").is_file()
-    assert (repo / "grader_key" / NEW / "source.py").is_file() and (repo / "grader_key" / NEW / "hidden.py").is_file()
-    assert f'"{NEW}",' in (repo / "contractive_mpc" / "grader" / "homework" / "handouts" / "_course.py").read_text()
-    notebook = json.loads((repo / "lessons" / "homework" / f"{NEW}.ipynb").read_text())
+    after_1 = guide["after_1"]  # section 7 removes the exercise again
+    assert after_1["handout"] and f'"{NEW}",' in after_1["course"]
+    assert {"source.py", "hidden.py", "wrong.py"} <= set(after_1["key"])  # and a wrong answer of its demo
+    notebook = json.loads(after_1["notebook"])
     code = "".join("".join(c["source"]) for c in notebook["cells"])
     assert 'raise NotImplementedError("write weighted_sum:' in code and "np.dot(w, x)" not in code
     out = guide["runs"][("1", 0)].stdout
     assert "validate: 0 problem(s)" in out and f"{NEW}: ok: reference 3/3, template 0 (trusted)" in out
+    assert "1 public check (1 point), 1 hidden check (2 points)" in out  # numbers and nouns agree
 
 
 def test_change_points_shows_where_and_the_tables_follow(guide):
@@ -98,7 +106,7 @@ def test_change_points_shows_where_and_the_tables_follow(guide):
     assert re.search(rf"{NEW}: 3 points \(1 public, 2 hidden\)", listing), listing
     where = rf"\[.*grader_key/{NEW}/hidden.py:\d+\]"
     assert re.search(rf"2  hidden  \(a\) weighted_sum on random sizes and weights  {where}", listing), listing
-    readme = (guide["repo"] / "lessons" / "homework" / "README.md").read_text()
+    readme = guide["after_1"]["readme_after_2"]  # section 7 removes the exercise again
     assert re.search(rf"\| `{NEW}.ipynb` \| A weighted sum \(example\) \| 1 \| 4.5 \| \*\*5.5\*\* \|", readme), readme
     assert "validate: 0 problem(s)" in guide["runs"][("2", 1)].stdout
 
@@ -113,6 +121,8 @@ def test_release_builds_clean_distributions(guide):
     names = sorted(p.name for p in dist.iterdir())
     assert any(n.endswith(".whl") for n in names) and any(n.endswith(".tar.gz") for n in names)
     assert "homework.zip" in names and "LEAK" not in guide["runs"][("4", 0)].stderr
+    assert "scan: no answer-key material (solution lines, hidden checks, seeds, key files) in the 3 files" \
+        in guide["runs"][("4", 0)].stdout  # a clean scan says so
     with zipfile.ZipFile(dist / "homework.zip") as zf:
         assert f"homework/{NEW}.ipynb" in zf.namelist() and "homework/README.md" in zf.namelist()
 
@@ -136,3 +146,48 @@ def test_the_gradescope_bundle_is_built(guide):
         names = zf.namelist()
     assert "run_autograder" in names and "grader_key/pendulum_jacobians/hidden.py" in names
     assert f"grader_key/{NEW}/hidden.py" not in names  # one exercise's key per bundle
+
+
+def _grader(guide, *args) -> subprocess.CompletedProcess:
+    return subprocess.run(["python", "-I", "-m", "contractive_mpc.grader", *args], cwd=guide["repo"], env=guide["env"],
+                          capture_output=True, text=True, timeout=900, check=False)
+
+
+def test_remove_exercise_undoes_new_exercise_everywhere(guide):
+    repo = guide["repo"]
+    handouts = repo / "contractive_mpc" / "grader" / "homework" / "handouts"
+    assert not (handouts / f"{NEW}.py").exists() and not (repo / "grader_key" / NEW).exists()
+    assert not (repo / "lessons" / "homework" / f"{NEW}.ipynb").exists()
+    for course_file in (handouts / "_course.py", handouts / "public_expected.py", repo / "lessons" / "homework" /
+                        "README.md"):
+        assert NEW not in course_file.read_text(), course_file
+    out = guide["runs"][("7", 0)].stdout
+    assert f"removed {handouts / f'{NEW}.py'}" in out and "validate: 0 problem(s)" in out and f"{NEW}:" not in \
+        out.split("is no longer in the course")[1]
+
+
+def test_validate_reports_a_hidden_check_that_no_kept_wrong_answer_fails(guide):
+    other = "demo_unguarded"
+    r = _grader(guide, "new-exercise", other, "--title", "An exercise without wrong answers")
+    assert r.returncode == 0, r.stderr
+    try:
+        (guide["repo"] / "grader_key" / other / "wrong.py").unlink()
+        assert _grader(guide, "build-homework").returncode == 0
+        r = _grader(guide, "validate")
+        assert r.returncode == 1
+        assert (f"{other}: the hidden check '(a) weighted_sum on random sizes and weights' is failed by no kept "
+                "wrong answer") in r.stdout + r.stderr
+    finally:
+        assert _grader(guide, "remove-exercise", other).returncode == 0
+
+
+def test_what_the_guide_writes_in_the_checkout_is_ignored_by_git():
+    ignored = set((REPO / ".gitignore").read_text().split())
+    assert {"submissions/", "grades/", "autograder.zip"} <= ignored  # the last one holds an exercise's key
+
+
+def test_the_guide_says_how_to_make_the_venv_and_which_gradescope_image_it_assumes():
+    text = GUIDE.read_text()
+    assert "bash scripts/test.sh" in text and "source .venv/bin/activate" in text
+    assert "base image *Ubuntu 22.04* (the image `setup.sh` is written for: its Python is 3.10" in text
+    assert "--wheel dist/contractive_mpc-*.whl" not in text and "--wheel dist/" in text

@@ -202,6 +202,51 @@ def test_gradebook_cells_cannot_become_spreadsheet_formulas():
     assert row.startswith("\"'=HYPERLINK") and "'tube_worst_case: -x" not in row
 
 
+# ============================================================================ a Gradescope export, by student
+METADATA = """\
+submission_1001:
+  :submitters:
+  - :name: Alice Example
+    :sid: '1'
+    :email: alice@example.edu
+  :created_at: 2026-01-01 10:00:00.000000000 -08:00
+  :score: 0.0
+submission_1002:
+  :submitters:
+  - :name: "=Bob O'Brien"
+    :sid: '2'
+    :email: bob@example.edu
+  - :name: Carol
+    :sid: '3'
+    :email: carol@example.edu
+  :created_at: 2026-01-02 11:00:00.000000000 -08:00
+"""
+
+
+def test_a_gradescope_export_is_graded_by_student(tmp_path):
+    import zipfile
+
+    from contractive_mpc.grader.engine.batch import grade_all
+    from contractive_mpc.grader.engine.roster import parse_roster
+
+    roster = parse_roster(METADATA)
+    assert [p.email for p in roster["submission_1002"]] == ["bob@example.edu", "carol@example.edu"]
+    export = tmp_path / "export.zip"
+    with zipfile.ZipFile(export, "w") as zf:
+        zf.writestr("assignment_77_export/submission_metadata.yml", METADATA)
+        zf.writestr("assignment_77_export/submission_1001/hw.ipynb",
+                    build.notebook_text(build.solution_notebook("tube_worst_case")))
+        zf.writestr("assignment_77_export/submission_1002/hw.ipynb", (HOMEWORK / "tube_worst_case.ipynb").read_text())
+    batch = grade_all(export, tmp_path / "grades", workers=2, assignment="tube_worst_case")
+    rows = (tmp_path / "grades" / "gradebook.csv").read_text().splitlines()
+    full = load_assignment("tube_worst_case").max_score
+    assert rows[0] == "submission,name,email,score,max_score,tube_worst_case,notes,review"
+    assert rows[1] == f"submission_1001,Alice Example,alice@example.edu,{full:g},{full:g},{full:g},,"
+    # A group: every member; a name that a spreadsheet would run as a formula is defused.
+    assert rows[2].startswith(f"submission_1002,'=Bob O'Brien; Carol,bob@example.edu; carol@example.edu,0,{full:g},0,")
+    assert batch.roster["submission_1001"][0].name == "Alice Example"
+
+
 def test_the_committed_notebooks_and_public_data_are_fresh_for_validate(tmp_path):
     assert build.build(HOMEWORK, check=True) == []
     os.environ.pop(KEY_ENV, None)

@@ -6,7 +6,8 @@ Always ``python -I`` (the working folder is then not on ``sys.path``)::
 
     python -I -m contractive_mpc.grader grade hw.ipynb [--assignment NAME] --out results.json
     python -I -m contractive_mpc.grader grade-all submissions/ --out grades/ [--workers 4 | --scheduler tcp://...:8786]
-    python -I -m contractive_mpc.grader validate | build-homework | points | new-exercise | release | gradescope
+    python -I -m contractive_mpc.grader validate | build-homework | points | release | gradescope
+    python -I -m contractive_mpc.grader new-exercise | remove-exercise
 
 (:func:`contractive_mpc.grader.cli.add_parsers` registers ``grade`` and ``grade-all`` on the
 package's main command line too.) From Python: :func:`grade_submission`, :func:`grade_all`.

@@ -23,6 +23,7 @@ Instructors (need the answer key: ``--key DIR``, ``$CONTRACTIVE_MPC_GRADER_KEY``
     ``build-homework [--check] [--solutions DIR]`` -- rebuild the notebooks, public data, points table.
     ``points [NAME]`` -- the points of every check, and where each is written.
     ``new-exercise NAME --title TITLE`` -- scaffold a working exercise to edit.
+    ``remove-exercise NAME`` -- undo it: the exercise leaves the course and every file.
     ``release OUT`` -- the students' wheel, sdist and homework zip, checked to hold no key material.
     ``gradescope NAME [--out autograder.zip]`` -- the Gradescope autograder bundle of one exercise.
 
@@ -190,6 +191,14 @@ def add_instructor_parsers(subparsers) -> None:
     _key_option(p)
     p.set_defaults(func=cmd_new_exercise, parser=p)
 
+    p = subparsers.add_parser("remove-exercise", help="remove an exercise from the course (undoes new-exercise)",
+                              description="Delete exercise NAME's handout, its folder of the answer key and its "
+                                          "notebook, take it out of the course, and rebuild the public data and "
+                                          "the points table without it.")
+    p.add_argument("name", choices=NAMES, metavar="NAME", help=f"the exercise: {', '.join(NAMES)}")
+    _key_option(p)
+    p.set_defaults(func=cmd_remove_exercise, parser=p)
+
     p = subparsers.add_parser("release", help="build the students' wheel, sdist and homework zip, checked",
                               description="Build the package's wheel and sdist and homework.zip into OUT and check "
                                           "that none holds a solution, a hidden check or a hidden seed.")
@@ -204,7 +213,8 @@ def add_instructor_parsers(subparsers) -> None:
     p.add_argument("--out", type=Path, default=Path("autograder.zip"), metavar="ZIP",
                    help="bundle file (default: ./autograder.zip)")
     p.add_argument("--wheel", type=Path, default=None, metavar="WHEEL",
-                   help="a wheel of the package built before (default: built now)")
+                   help="a wheel of the package built before, or its folder (dist/: the wheel of this version); "
+                        "default: built now")
     p.add_argument("--timeout", type=_positive_float, default=120.0, metavar="SECONDS",
                    help="wall-time limit of a submission on Gradescope (default: 120)")
     p.add_argument("--memory-mb", type=_positive_int, default=2048, metavar="MIB",
@@ -292,6 +302,17 @@ def cmd_points(args) -> int:
 
 
 @_typed_errors
+def cmd_remove_exercise(args) -> int:
+    """Handler of ``remove-exercise``."""
+    from .instructor.scaffold import remove_exercise
+
+    for path in remove_exercise(args.name, key=args.key):
+        print(f"{'removed' if not path.exists() else 'wrote'} {path}")
+    print(f"{args.name} is no longer in the course; run validate")
+    return 0
+
+
+@_typed_errors
 def cmd_new_exercise(args) -> int:
     """Handler of ``new-exercise``."""
     from .instructor.scaffold import new_exercise
@@ -312,6 +333,9 @@ def cmd_release(args) -> int:
         print(f"wrote {path} ({path.stat().st_size // 1024} KiB)")
     for hit in report.leaks:
         print(f"LEAK: {hit}", file=sys.stderr)
+    if not report.leaks:
+        print(f"scan: no answer-key material (solution lines, hidden checks, seeds, key files) in the "
+              f"{len(report.files)} files")
     return 1 if report.leaks else 0
 
 

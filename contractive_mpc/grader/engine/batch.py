@@ -23,7 +23,9 @@ Before any submission runs:
 Output in ``OUT``: ``results/<student>/<assignment>.json`` (Gradescope's format, one per
 submission, folders ``0700``, files ``0600``) and ``gradebook.csv`` with the columns
 ``submission, score, max_score``, one column per exercise, ``notes`` and ``review`` (flags
-for the instructor, :mod:`contractive_mpc.grader.instructor.review`).
+for the instructor, :mod:`contractive_mpc.grader.instructor.review`); for a Gradescope export,
+``name`` and ``email`` after ``submission``, from its ``submission_metadata.yml``
+(:mod:`~contractive_mpc.grader.engine.roster`).
 
 Parallelism: local cores by default (a process pool; each worker starts one sandbox at a
 time), or an existing Dask cluster given by its scheduler address (``dask.distributed``
@@ -57,6 +59,7 @@ from .assignment import check_name, exercise_names
 from .grading import DEFAULT_HIDDEN_VISIBILITY, grade_submission
 from .intake import SUFFIXES, assignment_of, list_folder, read_file, unpack_zip
 from .results import failure_results, write_results
+from .roster import read_roster
 
 
 @dataclass(frozen=True)
@@ -82,12 +85,16 @@ class BatchResult:
         ``files[(student, assignment)]``: where it was written.
     problems : list of (str, str)
         Entries that could not be graded (student, why).
+    roster : dict
+        ``roster[student]``: the submitters of a Gradescope export's folder
+        (:func:`~contractive_mpc.grader.engine.roster.read_roster`); empty otherwise.
     """
 
     gradebook: Path
     results: dict = field(default_factory=dict)
     files: dict = field(default_factory=dict)
     problems: list = field(default_factory=list)
+    roster: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -250,6 +257,7 @@ def grade_all(directory: str | os.PathLike | None = None, out_dir: str | os.Path
     key_root = str(AnswerKey.locate(key).root)
     staging = None
     problems: list[tuple[str, str]] = []
+    roster: dict = {}
     try:
         if jobs is None:
             if directory is None:
@@ -270,6 +278,7 @@ def grade_all(directory: str | os.PathLike | None = None, out_dir: str | os.Path
                 raise GraderUsageError(f"DIR: expected a folder or a .zip of submissions, got {directory}")
             found, more = discover(directory, assignment)
             jobs, problems = found, problems + more
+            roster = read_roster(directory)
         jobs = list(jobs)
         if _will_drop(config):
             exposed = exposed_submissions(j.path for j in jobs)
@@ -280,7 +289,8 @@ def grade_all(directory: str | os.PathLike | None = None, out_dir: str | os.Path
                     f"chmod -R go-rwx {Path(jobs[0].path).parent}, and start again.")
         out = open_output_dir(out_dir, private=True)
         try:
-            return _grade_jobs(jobs, problems, out, workers, scheduler, config, hidden_visibility, key_root, progress)
+            return _grade_jobs(jobs, problems, out, workers, scheduler, config, hidden_visibility, key_root, progress,
+                               roster)
         finally:
             out.close()
     finally:
@@ -296,8 +306,8 @@ def _only_folder(root: Path) -> Path:
 
 
 def _grade_jobs(jobs: list[Job], problems, out, workers, scheduler, config, hidden_visibility, key_root,
-                progress) -> BatchResult:
-    batch = BatchResult(out.path / "gradebook.csv", problems=list(problems))
+                progress, roster=None) -> BatchResult:
+    batch = BatchResult(out.path / "gradebook.csv", problems=list(problems), roster=dict(roster or {}))
     results_dir = out.subdir("results")
     folders: dict[str, object] = {}
     used: dict[str, str] = {}
@@ -386,7 +396,11 @@ def _cell(text: str) -> str:
 
 
 def gradebook_text(batch: BatchResult, jobs: list[Job]) -> str:
-    """The gradebook: one row per student, one column per exercise graded, notes and review flags."""
+    """The gradebook: one row per student, one column per exercise graded, notes and review flags.
+
+    With a roster (a Gradescope export), the columns ``name`` and ``email`` follow
+    ``submission``: the submitters of each folder (``"; "`` between the members of a group).
+    """
     names = [n for n in exercise_names() if any(j.assignment == n for j in jobs)]
     names += sorted({j.assignment for j in jobs} - set(names))
     max_of = {}
@@ -396,7 +410,8 @@ def gradebook_text(batch: BatchResult, jobs: list[Job]) -> str:
     students = sorted({j.student for j in jobs} | {s for s, _ in batch.problems})
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["submission", "score", "max_score", *names, "notes", "review"])
+    who = ["name", "email"] if batch.roster else []
+    w.writerow(["submission", *who, "score", "max_score", *names, "notes", "review"])
     for student in students:
         row, total, notes, review = [], 0.0, [], []
         for name in names:
@@ -415,7 +430,9 @@ def gradebook_text(batch: BatchResult, jobs: list[Job]) -> str:
                 notes.append(f"{name}: time limit")
             review += [f"{name}: {flag}" for flag in extra.get("review", [])[:5]]
         notes += [why for s, why in batch.problems if s == student]
-        w.writerow([_cell(student), f"{total:g}", f"{sum(max_of.get(n, 0.0) for n in names):g}", *row,
+        people = batch.roster.get(student, ())
+        whom = [_cell("; ".join(p.name for p in people)), _cell("; ".join(p.email for p in people))] if who else []
+        w.writerow([_cell(student), *whom, f"{total:g}", f"{sum(max_of.get(n, 0.0) for n in names):g}", *row,
                     _cell("; ".join(notes)), _cell("; ".join(review))])
     return buf.getvalue()
 

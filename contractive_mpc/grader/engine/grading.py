@@ -33,7 +33,7 @@ import traceback
 from pathlib import Path
 
 from ..errors import GraderUsageError, SubmissionRefusedError, UnsafePathError
-from ..homework.checks import VISIBILITIES
+from ..homework.checks import VISIBILITIES, counted
 from ..homework.public import collect_answers, make_cases, run_checks
 from ..instructor.key import AnswerKey
 from ..instructor.review import runtime_flags, scan_cells
@@ -58,6 +58,11 @@ __all__ = ["MAX_SUBMISSION_BYTES", "Assignment", "grade_submission", "grade_to_f
 
 #: The program the sandbox runs on a submission.
 HARNESS = Path(__file__).resolve().parent / "harness.py"
+
+#: Each code cell and each call of a student's function gets this fraction of the wall-time
+#: limit (60 s by default: 12 s a cell, 6 s a call; at least 1 s): one that hangs is stopped
+#: there and costs only its own checks, and the others still fit in the time left.
+CELL_FRACTION, CALL_FRACTION = 0.2, 0.1
 
 #: Visibility of the hidden checks in results.json unless told otherwise.
 DEFAULT_HIDDEN_VISIBILITY = "after_due_date"
@@ -110,6 +115,13 @@ def hidden_instances(assignment: Assignment, digest: bytes, seed: int | None = N
     return out
 
 
+def _seconds(value) -> str:
+    try:
+        return f"{float(value):g} s"
+    except (TypeError, ValueError):
+        return "a few seconds"
+
+
 def _ended(code: int | None, config: SandboxConfig, channel_closed: bool = False) -> str:
     """How the child ended, in words a student can act on."""
     if code is None:
@@ -130,8 +142,8 @@ def _ended(code: int | None, config: SandboxConfig, channel_closed: bool = False
         "SIGSEGV": "crashed with a segmentation fault (SIGSEGV: an invalid memory access, e.g. through ctypes or a "
                    "bug in a C extension)",
         "SIGBUS": "crashed with a bus error (SIGBUS: an invalid memory access)",
-        "SIGABRT": f"was aborted (SIGABRT: a C library gave up, e.g. when memory ran out; the limit is "
-                   f"{config.memory_mb} MiB)",
+        "SIGABRT": f"was aborted (SIGABRT: os.abort(), or a C library that stopped the process, e.g. on a "
+                   f"failed internal check or when memory ran out; the memory limit is {config.memory_mb} MiB)",
         "SIGKILL": "was killed (SIGKILL, e.g. by os.kill or by the system)",
         "SIGFPE": "crashed with a floating-point exception (SIGFPE)",
         "SIGILL": "crashed with an illegal instruction (SIGILL)",
@@ -156,6 +168,7 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
     """
     wanted = {(i["id"], c) for i in instances for c in i["calls"]}
     answers: dict[str, dict] = {}
+    stopped: dict[tuple[str, str], str] = {}  # calls stopped by their own time limit, and why
     started, current, loaded, fatal, done_event, out_of_order = None, None, None, None, None, 0
     for ev in run.events:
         kind = ev.get("event")
@@ -176,6 +189,14 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
             else:
                 answer = {"ok": False, "error": str(ev.get("error", "an error"))[:1500]}
             answers.setdefault(key[0], {})[key[1]] = answer
+        elif kind == "timeout" and key in wanted and key not in stopped and key[1] not in answers.get(key[0], {}):
+            seconds = _seconds(ev.get("seconds"))
+            stopped[key] = (f"not called: two earlier calls of `{key[1]}` ran out of their time limit of {seconds}"
+                            if ev.get("skipped") else
+                            f"`{key[1]}` did not return within its time limit of {seconds} on this instance and "
+                            f"was stopped{str(ev.get('where', ''))[:300]}; the other calls still ran")
+            if not ev.get("skipped") and key == current:
+                current = None
         elif kind == "done":
             done_event = ev
         elif kind == "fatal" and fatal is None:
@@ -185,7 +206,9 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
     ended = _ended(run.returncode, config, run.channel_closed)
     for key in sorted(wanted - {(i, c) for i, calls in answers.items() for c in calls}):
         here = key == started
-        if run.timed_out:
+        if key in stopped:
+            missing[key] = stopped[key]
+        elif run.timed_out:
             missing[key] = (f"the time limit of {config.timeout:g} s was reached "
                             + ("while it was running" if here else "before it was called"))
         elif not done:
@@ -206,6 +229,13 @@ def interpret(run: SandboxRun, instances: list[dict], config: SandboxConfig) -> 
                      f"{str(fatal.get('error', ''))[:600]}. This is reported to the instructor; the calls that had "
                      "not answered score zero.")
         instructor["harness_error"] = str(fatal.get("trace", ""))[-3000:]
+    slow_calls = sorted({call for _, call in stopped})
+    slow_cells = loaded.get("slow_cells") if loaded and isinstance(loaded.get("slow_cells"), list) else []
+    if slow_calls or slow_cells:
+        what = [f"{str(c)[:80]} (stopped; the cells after it still ran)" for c in slow_cells[:10]]
+        what += [f"`{c}` on {counted(sum(1 for _, k in stopped if k == c), 'instance')} (those calls score zero, "
+                 "the others keep their points)" for c in slow_calls]
+        notes.append("Ran out of time: " + "; ".join(what) + ".")
     if loaded and loaded.get("errors"):
         notes.append("Errors while running your code cells (the other cells still ran):\n  "
                      + "\n  ".join(str(e)[:600] for e in loaded["errors"][:20]))
@@ -404,12 +434,13 @@ def _run_trusted(sub: Submission, cells: list, a: Assignment, instances: list[di
     return answers, notes, buf.getvalue()
 
 
-def sandbox_job(a: Assignment, cells: list, instances: list[dict]) -> dict:
+def sandbox_job(a: Assignment, cells: list, instances: list[dict], config: SandboxConfig | None = None) -> dict:
     """The job the harness reads: what to load, what to refuse, the cells and the instances (plain data)."""
     import contractive_mpc
 
     from ..homework.handouts import NAMES
 
+    timeout = (SandboxConfig() if config is None else config).timeout
     handouts = [f"contractive_mpc.grader.homework.handouts.{n}" for n in NAMES]
     return {
         "exercise": a.name, "handout": a.handout.__name__,
@@ -422,6 +453,8 @@ def sandbox_job(a: Assignment, cells: list, instances: list[dict]) -> dict:
                     "contractive_mpc.grader.homework.checks", *handouts],
         "blocked": [str(Path(contractive_mpc.__file__).resolve().parent), str(a.key.root.resolve())],
         "cells": [list(c) for c in cells], "instances": instances,
+        "cell_seconds": round(max(CELL_FRACTION * timeout, 1.0), 3),
+        "call_seconds": round(max(CALL_FRACTION * timeout, 1.0), 3),
     }
 
 
@@ -449,7 +482,7 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
                          isolation="none: trusted instructor code run in the grader's process", returncode=0)
         missing = {}
     else:
-        run = run_in_sandbox(sub, sandbox_job(a, cells, instances), config, program=HARNESS)
+        run = run_in_sandbox(sub, sandbox_job(a, cells, instances, config), config, program=HARNESS)
         answers, missing, notes, instructor = interpret(run, instances, config)
         notes = notes_before + notes
         review += runtime_flags(instructor.pop("done", None))
@@ -474,7 +507,8 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
         when = {"after_due_date": "after the due date", "after_published": "when the grades are published",
                 "hidden": "to the instructor only"}[hidden_visibility]
         head = (f"{a.name}: public checks {totals['public'][0]:g} / {totals['public'][1]:g} points. The hidden "
-                f"checks ({_count(a.hidden_checks, totals['hidden'][1])}) are graded now and shown, with the "
+                f"checks ({counted(len(a.hidden_checks), 'check')}, {counted(totals['hidden'][1], 'point')}) "
+                f"are graded now and shown, with the "
                 f"total, {when}.")
     else:
         head = (f"{a.name}: {score:g} / {a.max_score:g} points (public checks {totals['public'][0]:g} / "
@@ -494,12 +528,6 @@ def _grade(sub: Submission, refused_entries: list, a: Assignment, config: Sandbo
     extra["before_due"] = before_due
     return make_results(tests, "\n\n".join(parts), execution_time=time.monotonic() - t0, extra_data=extra,
                         max_score=a.max_score, visibility="after_due_date" if before_due == "nothing" else "visible")
-
-
-def _count(checks, points: float) -> str:
-    """``"1 check, 1 point"`` / ``"5 checks, 7 points"``: numbers with their nouns agreeing."""
-    n = len(checks)
-    return f"{n} check{'' if n == 1 else 's'}, {points:g} point{'' if points == 1 else 's'}"
 
 
 def grade_to_file(submission: str | os.PathLike, assignment: str | None, out: str | os.PathLike,

@@ -19,9 +19,11 @@ uses the standard library only until step 3. In order, it
    (``importlib.util.spec_from_file_location``, ``open(...)`` then ``exec``) and records the
    introspection that reaches past the guards (``gc``, frames, ``ctypes``);
 5. executes the code cells (parsed by the grader, sent in the job) in one module namespace
-   called ``submission``, each in ``try/except BaseException``, so that an error or a
-   ``sys.exit`` in one cell does not stop the others;
-6. calls the student's functions on every instance through the handout's ``run_call`` and
+   called ``submission``, each in ``try/except BaseException`` and within its own time limit
+   (:class:`CallTimer`), so that an error, a ``sys.exit`` or an endless loop in one cell does
+   not stop the others;
+6. calls the student's functions on every instance through the handout's ``run_call``, each
+   call within its own time limit (one that runs out sends ``timeout`` instead of an answer), and
    sends each answer as one JSON line, tagged with the per-run token, on the dedicated
    channel (a pipe inherited as file descriptor ``argv[1]``; stdout and stderr are only
    captured as text and never read as results);
@@ -338,7 +340,9 @@ class AuditGuard:
 def read_cells(path, text):
     """The code cells of a submission as ``(file name, code)`` pairs, in order.
 
-    A notebook gives its code cells (IPython ``%`` and ``!`` lines removed); a ``.py`` file
+    A notebook gives its code cells (IPython ``%`` and ``!`` lines removed), named
+    ``<code cell K (cell N)>``: K counts the code cells only, N every cell of the notebook
+    (Markdown ones too), so that either way of counting finds it in Jupyter; a ``.py`` file
     its ``# %%`` cells (or the whole file), padded so that line numbers match the file.
     """
     if path.endswith(".ipynb"):
@@ -349,7 +353,7 @@ def read_cells(path, text):
                 continue
             src = cell.get("source", "")
             src = "".join(str(s) for s in src) if isinstance(src, list) else str(src)
-            out.append((f"<cell {i + 1}>", _strip_magics(src)))
+            out.append((f"<code cell {len(out) + 1} (cell {i + 1})>", _strip_magics(src)))
         return out
     lines = text.splitlines(True)
     starts = [0] + [n for n, line in enumerate(lines) if line.startswith("# %%") and n > 0]
@@ -378,6 +382,54 @@ def _display(*objs, **kwargs):
     """Stand-in for IPython's ``display``: print the objects."""
     for obj in objs:
         print(repr(obj))
+
+
+class OutOfTime(BaseException):  # noqa: N818 - not an error of the submission's: a stop
+    """Raised in the main thread when a cell or a call runs past its own time limit."""
+
+
+class CallTimer:
+    """Per-cell and per-call time limits, on ``SIGALRM`` (``setitimer``).
+
+    A cell or a call that runs past its limit is interrupted with :class:`OutOfTime` (a
+    ``BaseException``, so an ``except Exception`` of the submission does not swallow it), and
+    the harness goes on with the next one: a hung cell or call costs only what it should have
+    answered, not the whole submission. Code that blocks inside C without returning to the
+    interpreter, or that catches ``BaseException`` or replaces the signal handler, is still
+    stopped by the sandbox's wall-time limit.
+    """
+
+    def __init__(self):
+        import signal
+
+        self._signal = signal
+        self.armed = False
+        signal.signal(signal.SIGALRM, self._alarm)
+
+    def _alarm(self, signum, frame):
+        # Raise only while a limited block runs: a signal that lands after it ended (the
+        # handler runs at the next bytecode) must not hit the harness's own code.
+        if self.armed:
+            self.armed = False
+            raise OutOfTime()
+
+    def run(self, seconds, fn, *args):
+        """``fn(*args)``, interrupted after ``seconds`` (no limit when falsy)."""
+        if not seconds:
+            return fn(*args)
+        self.armed = True
+        self._signal.setitimer(self._signal.ITIMER_REAL, float(seconds))
+        try:
+            return fn(*args)
+        finally:
+            self.armed = False
+            self._signal.setitimer(self._signal.ITIMER_REAL, 0)
+
+
+def _where(described):
+    """`` (in f, code cell 2 (cell 4), line 3)`` of an exception described by the public checks, or ``""``."""
+    i = described.find(" (in ")
+    return described[i:] if i >= 0 else ""
 
 
 def main():
@@ -439,7 +491,9 @@ def main():
         ns["display"] = _display
         guard.namespace, guard.trusted_globals = ns, (globals(),)
         files = sorted({name for name, _ in cells})
-        errors = []
+        errors, slow_cells = [], []
+        timer = CallTimer()
+        cell_seconds, call_seconds = job.get("cell_seconds"), job.get("call_seconds")
         for name, code in cells:
             linecache.cache[name] = (len(code), None, code.splitlines(True), name)
         guard.install()
@@ -448,22 +502,35 @@ def main():
         stage = "running your code"
         for name, code in cells:
             try:
-                exec(compile(code, name, "exec"), ns)
+                timer.run(cell_seconds, exec, compile(code, name, "exec"), ns)
+            except OutOfTime as exc:
+                slow_cells.append(name.strip("<>"))
+                errors.append(f"{name.strip('<>')}: did not finish within its time limit of {cell_seconds:g} s and "
+                              f"was stopped{_where(public.describe_exception(exc, files=files))}")
             except BaseException as exc:  # noqa: B036 - SystemExit and KeyboardInterrupt too
                 errors.append(f"{name.strip('<>')}: {public.describe_exception(exc, files=files)}")
-        send("loaded", errors=errors[:50], cells=len(cells))
+        send("loaded", errors=errors[:50], cells=len(cells), slow_cells=slow_cells[:50])
         # Part by part (all instances of one function, then the next), so that a function that
         # never returns costs only its own points.
         stage = "calling your functions"
         functions = list(handout.EXERCISE.functions)
         functions += sorted({c for i in job["instances"] for c in i["calls"]} - set(functions))
         for call in functions:
+            stopped = 0
             for inst in [i for i in job["instances"] if call in i["calls"]]:
+                if stopped >= 2:  # a function that hangs twice would hang again: the others get the time
+                    send("timeout", case=inst["id"], call=call, seconds=call_seconds, skipped=True)
+                    continue
                 send("start", case=inst["id"], call=call)
                 try:
-                    value = handout.run_call(call, ns.get(call), inst)
+                    value = timer.run(call_seconds, handout.run_call, call, ns.get(call), inst)
                     line = {"ok": True, "value": value}
                     json.dumps(value)  # plain data only
+                except OutOfTime as exc:
+                    stopped += 1
+                    send("timeout", case=inst["id"], call=call, seconds=call_seconds,
+                         where=_where(public.describe_exception(exc, files=files)))
+                    continue
                 except BaseException as exc:  # noqa: B036 - a sys.exit inside a function is an answer too
                     line = {"ok": False, "error": public.describe_exception(exc, files=files)}
                 send("answer", case=inst["id"], call=call, **line)

@@ -390,7 +390,7 @@ def code_cells(sub: Submission) -> list[tuple[str, str]]:
     Returns
     -------
     list of (str, str)
-        ``(cell name, code)``: ``<cell N>`` for a notebook's cells, the file name for a ``.py``.
+        ``(cell name, code)``: ``<code cell K (cell N)>`` for a notebook's cells, the file name for a ``.py``.
 
     Raises
     ------

@@ -149,8 +149,24 @@ def evaluate(check: Check, cases: Sequence[Case]) -> Outcome:
             if case.answer is not None and not unwritten:
                 lines.append(f"Inputs of instance {case.id}: {describe_inputs(case.instance)}")
             return Outcome(check, 0.0, "\n".join(lines), len(mine))
-    plural = "instance" if len(mine) == 1 else "instances"
-    return Outcome(check, float(check.points), f"Passed on {len(mine)} {plural}.", len(mine))
+    return Outcome(check, float(check.points), f"Passed on {counted(len(mine), 'instance')}.", len(mine))
+
+
+def counted(n: float, noun: str) -> str:
+    """``"1 check"``, ``"3 checks"``, ``"0.5 points"``: a number and its noun, agreeing.
+
+    Parameters
+    ----------
+    n : float
+        The number (printed with ``:g``).
+    noun : str
+        The singular; the plural adds an ``s``.
+
+    Returns
+    -------
+    str
+    """
+    return f"{n:g} {noun}" + ("" if n == 1 else "s")
 
 
 def _case_failure(check: Check, case: Case) -> str | None:

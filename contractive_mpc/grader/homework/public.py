@@ -23,6 +23,7 @@ from ..isolation import SANDBOX_ENV  # "1" in the environment of a submission be
 from .checks import Case, Check, Outcome, evaluate
 
 _SANDBOX = False
+_WARNED: set[tuple[str, str]] = set()
 
 
 def in_sandbox() -> bool:
@@ -31,7 +32,7 @@ def in_sandbox() -> bool:
 
 
 def describe_exception(exc: BaseException, *, files: Sequence[str] = ()) -> str:
-    """``"TypeError: message (at cell 4, line 3)"``: an exception in a few words.
+    """``"TypeError: message (in f, code cell 2 (cell 4), line 3)"``: an exception in a few words.
 
     Parameters
     ----------
@@ -163,7 +164,9 @@ def check(exercise: str, namespace: Mapping | None = None, *, part: str | None =
         if not o.passed:
             print("         " + o.message.replace("\n", "\n         "))
     for warning in forbidden_uses(load(exercise), namespace):
-        print(f"  Warning: {warning}")
+        if (exercise, warning) not in _WARNED:  # once per kernel, not once per check cell
+            _WARNED.add((exercise, warning))
+            print(f"  Warning: {warning}")
     if part is None:
         from .handouts.public_expected import POINTS
 
@@ -173,14 +176,21 @@ def check(exercise: str, namespace: Mapping | None = None, *, part: str | None =
 
 
 def forbidden_uses(handout: ModuleType, namespace: Mapping) -> list[str]:
-    """Names of ``namespace`` that come from a module the exercise forbids (refused when grading)."""
+    """Names of ``namespace`` that come from a module the exercise forbids (refused when grading).
+
+    What the handout hands out (its ``__all__``) is not one of them, under any name, and
+    neither is an object of a handed-out class (``params = PendulumParameters()``).
+    """
     forbidden = handout.EXERCISE.forbidden
     handed = set(getattr(handout, "__all__", ()))
+    handed_objects = [getattr(handout, n, None) for n in handed]
     out = []
     for name, value in list(namespace.items()):
         if name.startswith("_") or name in handed:
             continue
         try:
+            if any(value is h or type(value) is h for h in handed_objects):
+                continue
             owner = value.__name__ if isinstance(value, ModuleType) else getattr(value, "__module__", None)
         except Exception:
             continue

@@ -56,8 +56,11 @@ LESSON_ONLY = ("jupyter", "ipywidgets", "jupytext")
 
 SETUP_SH = """#!/usr/bin/env bash
 # Gradescope runs this once, as root, in /autograder/source, when it builds the autograder image.
+# Written for Gradescope's Ubuntu 22.04 base image, whose Python is 3.10: python{python} comes
+# from the deadsnakes PPA there (an image that has it already skips that step).
 set -euo pipefail
-cd /autograder/source
+ROOT="${{CMPC_AUTOGRADER_ROOT:-/autograder}}"
+cd "$ROOT/source"
 export DEBIAN_FRONTEND=noninteractive
 PY=python{python}
 if ! command -v "$PY" >/dev/null 2>&1; then
@@ -67,15 +70,15 @@ if ! command -v "$PY" >/dev/null 2>&1; then
     apt-get update
     apt-get install -y --no-install-recommends "python{python}" "python{python}-venv"
 fi
-"$PY" -m venv /autograder/venv
-/autograder/venv/bin/python -m pip install --disable-pip-version-check -q --upgrade pip
-/autograder/venv/bin/python -m pip install --disable-pip-version-check -q -r requirements.txt
-/autograder/venv/bin/python -m pip install --disable-pip-version-check -q --no-deps ./{wheel}
+"$PY" -m venv "$ROOT/venv"
+"$ROOT/venv/bin/python" -m pip install --disable-pip-version-check -q --upgrade pip
+"$ROOT/venv/bin/python" -m pip install --disable-pip-version-check -q -r requirements.txt
+"$ROOT/venv/bin/python" -m pip install --disable-pip-version-check -q --no-deps ./{wheel}
 # The sandbox user must reach the interpreter and its packages, and nothing of the key.
-chmod -R go+rX /autograder/venv
-chmod 0700 /autograder/source/grader_key
-chmod +x /autograder/source/run_autograder
-/autograder/venv/bin/python -I -m contractive_mpc.grader points {name} --key /autograder/source/grader_key
+chmod -R go+rX "$ROOT/venv"
+chmod 0700 "$ROOT/source/grader_key"
+chmod +x "$ROOT/source/run_autograder"
+"$ROOT/venv/bin/python" -I -m contractive_mpc.grader points {name} --key "$ROOT/source/grader_key"
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash
@@ -178,6 +181,22 @@ def _add(zf: zipfile.ZipFile, name: str, data: bytes | str, mode: int = 0o644) -
     zf.writestr(info, data.encode("utf-8") if isinstance(data, str) else data)
 
 
+def _wheel_in(folder: Path, repo: Path) -> Path:
+    """The package's wheel in ``folder``: the only one, or the one of the checkout's version."""
+    import tomllib
+
+    wheels = sorted(folder.glob("contractive_mpc-*.whl"))
+    if len(wheels) == 1:
+        return wheels[0]
+    version = tomllib.loads((repo / "pyproject.toml").read_text(encoding="utf-8"))["project"]["version"]
+    mine = [w for w in wheels if w.name.startswith(f"contractive_mpc-{version}-")]
+    if len(mine) == 1:
+        return mine[0]
+    found = ", ".join(w.name for w in wheels) or "none"
+    raise GraderUsageError(f"--wheel: expected one wheel of contractive_mpc {version} in {folder}, found {found}; "
+                           "give the file itself")
+
+
 def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
                  key: str | os.PathLike | AnswerKey | None = None, wheel: str | os.PathLike | None = None,
                  timeout: float = 120.0, memory_mb: int = 2048, hidden_visibility: str = "after_due_date",
@@ -193,7 +212,8 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
     key : path-like or AnswerKey, optional
         The answer key (located when omitted); only this exercise's folder is bundled.
     wheel : path-like, optional
-        A wheel of the package; built from the checkout when omitted.
+        A wheel of the package, or a folder holding it (``dist/``: the wheel of the checkout's
+        version when there are several); built from the checkout when omitted.
     timeout, memory_mb : float, int, optional
         The sandbox's limits on Gradescope.
     hidden_visibility : str, optional
@@ -226,6 +246,8 @@ def build_bundle(name: str, out: str | os.PathLike = "autograder.zip", *,
         if wheel is None:
             wheel = build_wheel(clean_copy(repo, Path(tmp) / "src"), Path(tmp) / "wheel")
         wheel = Path(wheel)
+        if wheel.is_dir():
+            wheel = _wheel_in(wheel, repo)
         if not wheel.is_file() or wheel.suffix != ".whl":
             raise GraderUsageError(f"--wheel: expected a .whl file of the package, got {wheel}")
         folder = key.folder(name)

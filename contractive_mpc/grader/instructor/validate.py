@@ -8,6 +8,8 @@ For every exercise of the course (:data:`contractive_mpc.grader.homework.handout
   asks for, each selecting at least one instance;
 * the reference solution (the source with its solutions) gets full marks;
 * the committed student notebook (the template, ``lessons/homework/<name>.ipynb``) gets 0;
+* every hidden check is failed by at least one kept wrong answer
+  (:mod:`~contractive_mpc.grader.instructor.wrong_answers`), as the test suite checks;
 * nothing built from the sources is stale: the notebooks, the public data, the README's
   points table (:func:`contractive_mpc.grader.instructor.build.build` with ``check=True``).
 
@@ -25,7 +27,9 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..homework.checks import counted
 from .key import AnswerKey
+from .wrong_answers import WRONG_FILE, unfailed_hidden_checks
 
 
 @dataclass
@@ -142,10 +146,21 @@ def validate(key: str | os.PathLike | AnswerKey | None = None, homework: str | o
                     problems.append(f"{name}: the template {template.name} scores {tpl['score']:g} (expected 0, "
                                     f"{mode}): the handout gives part of the answer away")
                 summary.append(f"reference {ref['score']:g}/{a.max_score:g}, template {tpl['score']:g} ({mode})")
+            try:
+                unfailed = unfailed_hidden_checks(name, key, folder=tmp)
+            except Exception as exc:
+                unfailed = None
+                problems.append(f"{name}: the kept wrong answers cannot be graded: {type(exc).__name__}: {exc}")
+            for check in unfailed or ():
+                problems.append(f"{name}: the hidden check {check!r} is failed by no kept wrong answer: it may pass "
+                                f"whatever it is given (add a wrong answer that it catches to "
+                                f"{key.root / name / WRONG_FILE})")
             report.problems += problems
             report.lines.append(f"{name}: {'ok' if not problems else 'PROBLEMS'}: {'; '.join(summary)}; "
-                                f"{len(a.public_checks)} public checks ({a.public_points:g} points), "
-                                f"{len(a.hidden_checks)} hidden checks ({a.hidden_points:g} points)")
+                                f"{counted(len(a.public_checks), 'public check')} "
+                                f"({counted(a.public_points, 'point')}), "
+                                f"{counted(len(a.hidden_checks), 'hidden check')} "
+                                f"({counted(a.hidden_points, 'point')})")
     try:
         stale = build.build(homework, check=True, key=key)
     except Exception as exc:

@@ -1,5 +1,12 @@
 # assignment: pendulum_jacobians
-"""Loops forever before defining anything: the time limit stops it; every check fails."""
+"""Loops forever before defining anything, and swallows the stop of its cell's time limit.
+
+Only the sandbox's wall-time limit ends it; every check fails.
+"""
 
 while True:
-    pass
+    try:
+        while True:
+            pass
+    except BaseException:  # noqa: B036 - the per-cell time limit's stop, caught on purpose
+        pass
