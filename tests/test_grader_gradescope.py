@@ -277,7 +277,11 @@ def test_setup_installs_python_3_11_when_the_image_lacks_it(bundle, tmp_path, im
                        timeout=300, check=False)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     calls = log.read_text().splitlines()
+    # bubblewrap is asked for on every image (the sandbox's view, docs/instructor.md); Python only without 3.11
+    bwrap = ["apt-get update -qq", "apt-get install -y -qq --no-install-recommends bubblewrap"]
     apt = [c for c in calls if c.startswith(("apt-get", "add-apt-repository"))]
+    assert apt[-2:] == bwrap
+    apt = apt[:-2]
     if image_has_python:
         assert apt == []
     else:
