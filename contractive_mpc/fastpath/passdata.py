@@ -1,0 +1,384 @@
+"""Everything one pass of Algorithm 2 needs, from one compiled CasADi function.
+
+Why
+---
+A pass of the package's controllers linearizes along a rollout, sets a dozen cvxpy
+Parameters, lets cvxpy's tensors re-form the data of a 120-variable program, condenses it
+back to the 12 input moves (N = 3) and solves that; around the solve of microseconds this
+is about a millisecond of Python (docs/design.md, "Where a step of the iterated controller
+goes"). The arithmetic of a pass is a few thousand multiply-adds. Here it is one CasADi
+function of the model's own expression, generated once per horizon, compiled with the
+package's code generator (:mod:`contractive_mpc.codegen`, docs/design.md, decision 13: the
+same private cache, the same probe against the virtual machine) and called through a
+``FunctionBuffer`` that reads and writes numpy arrays in place.
+
+What it computes
+----------------
+Inputs: the state ``x_k``, the pass's input sequence ``u`` (the linearization inputs), the
+disturbance estimate ``d``, the references ``x_ref, u_ref``, the weight factors
+``L_Q, L_R, L_P`` (``L'L`` = Q, R, P of (12)), the input box U, the wind bound of (19) and
+the blocks of the remainder bound of (20). Outputs, with ``y`` the input moves ``du``
+stacked stage by stage (``y[i nu + j] = du[i, j]``):
+
+* the rollout ``x^r`` from ``x_k`` under ``u`` and its Jacobians ``A, B_u, B_d`` (11): the
+  same function :meth:`DiscreteModel.rollout_jacobians` evaluates, so the same bits;
+* the condensed prediction ``dx = S y`` of the LTV model (9) along that rollout (``dx_0 = 0``;
+  the affine residual is zero along a rollout), ``S`` of shape ((N + 1) nx, N nu);
+* the cost (12) as one residual ``r = M y + m`` in the order of cvxpy's ``cost_residual``
+  (the stages ``L_Q (dx_i + e_i)``, the inputs ``L_R (du_i + g_i)``, the terminal
+  ``L_P (dx_N + e_N)``), ``J = |r|^2``; the QP over the input moves
+  ``min 1/2 y'Hy + f'y + J0`` with ``H = 2 M'M``, ``f = 2 M'm``, ``J0 = |m|^2`` (the cost of
+  ``y = 0``), and its box ``U - u``;
+* the tube half-widths ``w_i`` of (20) along the rollout (the recursion of
+  :meth:`RemainderBound.tube_widths`), their weights ``c_i = |L_Q w_i|``, ``c_N = |L_P w_N|``,
+  and ``J0^Delta``, the worst-case cost (21) at ``y = 0``.
+
+The cone constraints on the condensed inputs are then (15) ``|M y + m|^2 <= bound`` and
+(21) ``sum_i (|r_i| + c_i)^2 + |r_u|^2 <= bound`` with ``r_i`` the stage blocks of ``r``
+(:mod:`.conesolve`). The test ``tests/test_fastpath.py`` checks every output against the
+cvxpy problem of the controller (its compiled and condensed data) at recorded states of
+both maneuvers.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..discretization import DiscreteModel
+from ..errors import InvalidInputError
+
+#: How the pass function is evaluated, as for :class:`DiscreteModel`: compiled C when cached (else
+#: compiled in the background meanwhile, "auto"), compiled and waited for (True), the VM (False).
+COMPILED_MODES = ("auto", True, False)
+
+
+@dataclass
+class PassData:
+    """The outputs of one evaluation (arrays owned by the caller; see the module docstring).
+
+    Attributes
+    ----------
+    x : numpy.ndarray, shape (N + 1, nx)
+        The rollout ``x^r`` (``x[0] = x_k``).
+    A, B_u, B_d : numpy.ndarray, shapes (N, nx, nx), (N, nx, nu), (N, nx, nd)
+        Its Jacobians (11).
+    S : numpy.ndarray, shape ((N + 1) nx, N nu)
+        ``dx = S y`` (rows stage by stage).
+    M : numpy.ndarray, shape (N nx + N nu + nx, N nu)
+        The cost residual ``r = M y + m``.
+    m : numpy.ndarray, shape (N nx + N nu + nx,)
+    H : numpy.ndarray, shape (N nu, N nu)
+        ``2 M'M``.
+    f : numpy.ndarray, shape (N nu,)
+        ``2 M'm``.
+    lower, upper : numpy.ndarray, shape (N nu,)
+        The input box ``U - u`` on ``y``.
+    width : numpy.ndarray, shape (N + 1, nx)
+        Tube half-widths ``w_i`` of (20).
+    weights : numpy.ndarray, shape (N + 1,)
+        ``|L_Q w_i|`` (i < N), ``|L_P w_N|``.
+    J0, J0_delta : float
+        Cost (12) and worst-case cost (21) at ``y = 0``.
+    u, d : numpy.ndarray
+        The inputs and disturbances the pass was evaluated at (references, not copies).
+    """
+
+    x: np.ndarray
+    A: np.ndarray
+    B_u: np.ndarray
+    B_d: np.ndarray
+    S: np.ndarray
+    M: np.ndarray
+    m: np.ndarray
+    H: np.ndarray
+    f: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    width: np.ndarray
+    weights: np.ndarray
+    J0: float
+    J0_delta: float
+    u: np.ndarray
+    d: np.ndarray
+
+
+def remainder_blocks(M: np.ndarray, nx: int, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The blocks of a remainder bound's ``M`` (nx, nz, nz) that the tube recursion of (20) uses.
+
+    ``1/2 M_xx`` with rows ``(j, a)``, ``1/2 (M_xd + M_dx')`` with rows ``(j, a)`` and
+    ``1/2 M_dd`` with columns ``(a, b)``: the split of :meth:`RemainderBound.tube_widths`
+    (the input block meets a zero input deviation).
+    """
+    nz = M.shape[1]
+    xs, ds = slice(0, nx), slice(nz - nd, nz)
+    half_xx = np.ascontiguousarray(0.5 * M[:, xs, xs].reshape(nx * nx, nx))
+    half_cross = np.ascontiguousarray((0.5 * (M[:, xs, ds] + M[:, ds, xs].transpose(0, 2, 1))).reshape(nx * nx, nd))
+    half_dd = np.ascontiguousarray(0.5 * M[:, ds, ds].reshape(nx, nd * nd))
+    return half_xx, half_cross, half_dd
+
+
+#: The per-call arguments of the pass function, in order, and the controller's constants (set once).
+ARGUMENTS = ("x0", "u", "d", "x_ref", "u_ref", "L_P")
+CONSTANTS = ("L_Q", "L_R", "u_lower", "u_upper", "wind_bound", "half_xx", "half_cross", "half_dd")
+
+
+def _argument_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...]]:
+    """numpy shape of each argument and constant, by name."""
+    return {"x0": (nx,), "u": (N, nu), "d": (N, nd), "x_ref": (N + 1, nx), "u_ref": (N, nu), "L_P": (nx, nx),
+            "L_Q": (nx, nx), "L_R": (nu, nu), "u_lower": (nu,), "u_upper": (nu,), "wind_bound": (1,),
+            "half_xx": (nx * nx, nx), "half_cross": (nx * nx, nd), "half_dd": (nx, nd * nd)}
+
+
+def _output_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...]]:
+    """numpy shape of each output (the fields of :class:`PassData`), by name."""
+    n, rows = N * nu, N * nx + N * nu + nx
+    return {"x": (N + 1, nx), "A": (N, nx, nx), "B_u": (N, nx, nu), "B_d": (N, nx, nd), "S": ((N + 1) * nx, n),
+            "M": (rows, n), "m": (rows,), "H": (n, n), "f": (n,), "lower": (n,), "upper": (n,),
+            "width": (N + 1, nx), "weights": (N + 1,), "J0": (1,), "J0_delta": (1,)}
+
+
+def _split(vector: ca.MX, shapes: dict[str, tuple[int, ...]]) -> dict[str, ca.MX]:
+    """The named blocks of a flat vector of C-ordered numpy arrays, as CasADi matrices.
+
+    CasADi reads a matrix column-major, so the C-ordered numpy array of shape (a, b) is the
+    CasADi (b, a) matrix: each block is the transpose of its numpy array (a vector is itself).
+    """
+    out, start = {}, 0
+    for name, shape in shapes.items():
+        size = int(np.prod(shape))
+        block = vector[start:start + size]
+        out[name] = block if len(shape) == 1 else ca.reshape(block, shape[1], shape[0])
+        start += size
+    return out
+
+
+def build_pass_function(rollout: ca.Function, N: int, nx: int, nu: int, nd: int) -> ca.Function:
+    """The CasADi function of one pass (module docstring), around the rollout function of ``N`` stages.
+
+    ``(p, c) -> out``: ``p`` the per-call arguments (:data:`ARGUMENTS`) and ``c`` the constants
+    (:data:`CONSTANTS`), each the C-ordered numpy arrays of :func:`_argument_shapes` one after
+    the other; ``out`` the outputs of :func:`_output_shapes` the same way. One input vector, one
+    constant vector and one output vector keep a call to one pointer each (a ``FunctionBuffer``
+    pointer costs about 1 us to set from Python, as much as the arithmetic of a small output).
+    """
+    n = N * nu
+    shapes = _argument_shapes(N, nx, nu, nd)
+    p = ca.MX.sym("p", sum(int(np.prod(shapes[k])) for k in ARGUMENTS))
+    c = ca.MX.sym("c", sum(int(np.prod(shapes[k])) for k in CONSTANTS))
+    a = {**_split(p, {k: shapes[k] for k in ARGUMENTS}), **_split(c, {k: shapes[k] for k in CONSTANTS})}
+    x0, U, D, Xref, Uref = a["x0"], a["u"], a["d"], a["x_ref"], a["u_ref"]  # U is (nu, N): columns are stages
+    LQ, LR, LP = a["L_Q"].T, a["L_R"].T, a["L_P"].T
+    ulo, uhi, wind = a["u_lower"], a["u_upper"], a["wind_bound"]
+    Mxx_t, Mxd_t, Mdd_t = a["half_xx"], a["half_cross"], a["half_dd"]
+
+    Xn, A, Bu, Bd = rollout(x0, U, D)
+    X = ca.horzcat(x0, Xn)
+    A_i = [A[:, i * nx:(i + 1) * nx] for i in range(N)]
+    Bu_i = [Bu[:, i * nu:(i + 1) * nu] for i in range(N)]
+    Bd_i = [Bd[:, i * nd:(i + 1) * nd] for i in range(N)]
+
+    # dx_{i+1} = A_i dx_i + B_i du_i with dx_0 = 0 (9): S_{i+1} = [A_i S_i, B_i, 0]; S_i is zero
+    # beyond its first i blocks of columns.
+    S = [ca.MX(nx, n)]
+    for i in range(N):
+        left = ca.mtimes(A_i[i], S[i][:, :i * nu]) if i else ca.MX(nx, 0)
+        S.append(ca.horzcat(left, Bu_i[i], ca.MX(nx, (N - i - 1) * nu)))
+    e = [X[:, i] - Xref[:, i] for i in range(N + 1)]
+    g = [U[:, i] - Uref[:, i] for i in range(N)]
+    stage_M = [ca.mtimes(LQ, S[i]) for i in range(N)]
+    stage_m = [ca.mtimes(LQ, e[i]) for i in range(N)]
+    input_M = ca.diagcat(*([LR] * N))
+    input_m = ca.vertcat(*[ca.mtimes(LR, g[i]) for i in range(N)])
+    term_M, term_m = ca.mtimes(LP, S[N]), ca.mtimes(LP, e[N])
+    M = ca.vertcat(*stage_M, input_M, term_M)
+    m = ca.vertcat(*stage_m, input_m, term_m)
+    H = 2.0 * ca.mtimes(M.T, M)
+    f = 2.0 * ca.mtimes(M.T, m)
+    J0 = ca.sumsqr(m)
+    lower = ca.vertcat(*[ulo - U[:, i] for i in range(N)])
+    upper = ca.vertcat(*[uhi - U[:, i] for i in range(N)])
+
+    # The outer tube (20) along the rollout, RemainderBound.tube_widths in the same block form:
+    # w_{i+1} = (|A_i| + cross_i) w_i + (1/2 M_xx w_i) w_i + |B_d,i| rho_i + 1/2 rho_i' M_dd rho_i.
+    # A (nx*nx)-vector v with numpy rows (j, a) is the CasADi matrix reshape(v, nx, nx).T.
+    w = [ca.MX(nx, 1)]
+    for i in range(N):
+        rho = wind + ca.fabs(D[:, i])  # the true disturbance is anywhere in [-b, b]
+        free = ca.mtimes(ca.fabs(Bd_i[i]), rho) + ca.mtimes(Mdd_t.T, ca.vec(ca.mtimes(rho, rho.T)))
+        if i == 0:
+            w.append(free)  # w_0 = 0
+            continue
+        G = ca.fabs(A_i[i]) + ca.reshape(ca.mtimes(Mxd_t.T, rho), nx, nx).T
+        quad = ca.reshape(ca.mtimes(Mxx_t.T, w[i]), nx, nx).T
+        w.append(ca.mtimes(G, w[i]) + ca.mtimes(quad, w[i]) + free)
+    cw = [ca.norm_2(ca.mtimes(LQ, w[i])) for i in range(N)] + [ca.norm_2(ca.mtimes(LP, w[N]))]
+    J0_delta = (sum((ca.norm_2(stage_m[i]) + cw[i]) ** 2 for i in range(N)) + ca.sumsqr(input_m)
+                + (ca.norm_2(term_m) + cw[N]) ** 2)
+
+    stacked = lambda blocks: ca.horzcat(*[b.T for b in blocks])  # noqa: E731  (N, a, b) numpy <- (b, N a)
+    outputs = [X, stacked(A_i), stacked(Bu_i), stacked(Bd_i), ca.vertcat(*S).T, M.T, m, H, f, lower, upper,
+               ca.horzcat(*w), ca.vertcat(*cw), J0, J0_delta]
+    return ca.Function(f"pass_N{N}", [p, c], [ca.densify(ca.vertcat(*[ca.vec(v) for v in outputs]))],
+                       ["p", "c"], ["out"])
+
+
+class PassFunction:
+    """One pass's data (:class:`PassData`) from one call of a compiled CasADi function.
+
+    Parameters
+    ----------
+    model : DiscreteModel
+        The discrete map.
+    horizon : int
+        N.
+    L_Q, L_R : numpy.ndarray
+        Factors of the weights of (12) (``L'L = Q, R``), fixed for the controller.
+    u_lower, u_upper : numpy.ndarray, shape (nu,)
+        The input box U.
+    remainder_M : numpy.ndarray, shape (nx, nz, nz), optional
+        ``RemainderBound.M`` of (20); without it the tube outputs are those of a zero remainder.
+    wind_bound : float, optional
+        ``b`` of (19) (the tube's disturbance radius is ``b + |d|``).
+    compiled : {"auto", True, False}, optional
+        As for :class:`DiscreteModel` (:data:`COMPILED_MODES`).
+
+    Attributes
+    ----------
+    mode : str
+        ``"compiled"`` or ``"vm"`` (``"vm, compiling"`` while a background compile runs).
+    """
+
+    def __init__(self, model: DiscreteModel, horizon: int, L_Q, L_R, u_lower, u_upper, *, remainder_M=None,
+                 wind_bound: float = 0.0, compiled="auto"):
+        if not isinstance(model, DiscreteModel):
+            raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
+        if not (compiled is True or compiled is False or (isinstance(compiled, str) and compiled == "auto")):
+            raise InvalidInputError(f"compiled: expected 'auto', True or False, got {compiled!r}")
+        self.model, self.horizon = model, int(horizon)
+        N, nx, nu, nd = self.horizon, model.nx, model.nu, model.nd
+        shapes = _argument_shapes(N, nx, nu, nd)
+        if remainder_M is None:
+            blocks = (np.zeros(shapes["half_xx"]), np.zeros(shapes["half_cross"]), np.zeros(shapes["half_dd"]))
+        else:
+            blocks = remainder_blocks(np.asarray(remainder_M, dtype=float), nx, nd)
+        constants = dict(zip(CONSTANTS, (L_Q, L_R, u_lower, u_upper, [float(wind_bound)], *blocks), strict=True))
+        for name, value in constants.items():
+            if np.shape(value) != shapes[name]:
+                raise InvalidInputError(f"{name}: expected shape {shapes[name]}, got {np.shape(value)}")
+        self._constants = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in constants.values()])
+        self._sizes = [int(np.prod(shapes[k])) for k in ARGUMENTS]
+        self._p_size = sum(self._sizes)
+        # The outputs as views of one flat array: (name, offset, size, shape).
+        self._layout, offset = [], 0
+        for name, shape in _output_shapes(N, nx, nu, nd).items():
+            size = int(np.prod(shape))
+            self._layout.append((name, offset, size, shape))
+            offset += size
+        self._out_size = offset
+        self.vm = build_pass_function(model.rollout_function(N), N, nx, nu, nd)
+        self._fn, self.mode, self._pending = self.vm, "vm", None
+        self._local = threading.local()
+        self._setup(compiled)
+
+    # ------------------------------------------------------------------ compiled or VM
+    def _setup(self, compiled) -> None:
+        from .. import codegen
+
+        if compiled is False or (compiled == "auto" and codegen.compile_disabled()):
+            return
+        try:
+            fn = codegen.load_cached(self.vm, self.horizon)
+            if fn is None and compiled is True:
+                fn = codegen.compile_function(self.vm, self.horizon)
+            elif fn is None:
+                self._pending = (os.getpid(), codegen.compile_in_background(self.vm, self.horizon))
+                self.mode = "vm, compiling"
+                return
+        except codegen.UnsafeCacheError as exc:
+            if compiled is True:
+                raise
+            codegen.notice("unsafe cache", f"compiled code not loaded, the cache is not private: {exc}")
+            return
+        except codegen.CompileError as exc:
+            if compiled is True:
+                raise
+            codegen.notice(exc.reason, f"pass function not compiled ({exc})")
+            return
+        self._use(fn, "compiled")
+
+    def _use(self, fn: ca.Function, mode: str) -> None:
+        self._fn, self.mode = fn, mode
+        self._local = threading.local()  # buffers belong to one function
+
+    def _poll(self) -> None:
+        """Pick up a finished background compile (in the thread that evaluates)."""
+        from .. import codegen
+
+        pid, future = self._pending
+        if pid != os.getpid():  # a forked child: the compile ran in the parent's worker thread
+            self._pending, self.mode = None, "vm"
+            return
+        if not future.done():
+            return
+        self._pending = None
+        try:
+            future.result()
+            fn = codegen.load_cached(self.vm, self.horizon)
+        except (codegen.CompileError, codegen.UnsafeCacheError) as exc:
+            codegen.notice(getattr(exc, "reason", "unsafe cache"), f"pass function not compiled ({exc})")
+            self.mode = "vm"
+            return
+        if fn is None:
+            self.mode = "vm"
+        else:
+            self._use(fn, "compiled")
+
+    # ------------------------------------------------------------------ evaluation
+    def __call__(self, x, u, d, x_ref, u_ref, L_P) -> PassData:
+        """Evaluate one pass (module docstring).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (nx,)
+        u : numpy.ndarray, shape (N, nu)
+            The pass's input sequence (the linearization inputs).
+        d : numpy.ndarray, shape (N, nd)
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+        u_ref : numpy.ndarray, shape (N, nu)
+        L_P : numpy.ndarray, shape (nx, nx)
+            Factor of the terminal weight ``P`` (``L_P' L_P = P``).
+
+        Notes
+        -----
+        The per-step hot path: the shapes are not checked here (the caller's step validated
+        its inputs); every returned array is new.
+        """
+        if self._pending is not None:
+            self._poll()
+        local = self._local
+        buf = getattr(local, "buffer", None)
+        if buf is None:
+            buf, run = local.buffer = self._fn.buffer()
+            local.p = np.empty(self._p_size)
+            buf.set_arg(0, memoryview(local.p))  # the buffer keeps raw pointers: both arrays live with it
+            buf.set_arg(1, memoryview(self._constants))
+        else:
+            buf, run = buf
+        p = local.p
+        np.concatenate([np.ravel(x), np.ravel(u), np.ravel(d), np.ravel(x_ref), np.ravel(u_ref), np.ravel(L_P)],
+                       out=p)
+        out = np.empty(self._out_size)
+        buf.set_res(0, memoryview(out))
+        run()
+        v = {name: out[o:o + k].reshape(shape) for name, o, k, shape in self._layout}
+        return PassData(J0=float(v.pop("J0")[0]), J0_delta=float(v.pop("J0_delta")[0]), u=u, d=d, **v)
+
+
+__all__ = [
+    "ARGUMENTS", "COMPILED_MODES", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "remainder_blocks",
+]

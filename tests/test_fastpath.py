@@ -1,0 +1,237 @@
+"""The fast path of a pass (contractive_mpc/fastpath/) against the cvxpy problem it stands for.
+
+At recorded states of both maneuvers (Sec. 5.1 climb_forward_land, Sec. 5.2 spiral): the compiled
+pass data equal the data cvxpy compiles from the controller's problem (the condensed QP's Hessian and
+gradient, to 1e-10 relative), the rollout, the tube and the bounds equal the package's; the pass's
+solution equals ``Problem.solve``'s; the structured cone solve gives Clarabel's optimal value to 1e-6
+relative on every cone solve of the recorded passes, and its certificate refuses a point that is not
+the optimum.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import make_controller
+
+from contractive_mpc.fastpath import conesolve
+from contractive_mpc.fastpath.fastpass import FastPass
+from contractive_mpc.fastpath.passdata import PassFunction
+from contractive_mpc.linearization import Linearization
+from contractive_mpc.simulation import simulate
+
+STEPS = 40  # closed-loop steps per maneuver whose passes are recorded
+EVERY = 4  # a recorded state every EVERY steps
+
+
+def fast_pass(ctrl, compiled=False, **kwargs) -> FastPass:
+    cones = [label for label in ("(15)", "(21)") if label in ctrl.constraints]
+    return FastPass(ctrl.model, ctrl.horizon, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper, ctrl._terminal_weight,
+                    cones=cones, remainder_M=ctrl.remainder.M, wind_bound=ctrl.wind_bound, compiled=compiled, **kwargs)
+
+
+class Recorder:
+    """Wraps a controller for ``simulate``; keeps every pass's inputs (x, u, d, x_ref, u_ref, bounds)."""
+
+    def __init__(self, ctrl):
+        self.ctrl = ctrl
+        self.model, self.horizon, self.name = ctrl.model, ctrl.horizon, ctrl.name
+        self.passes = []
+        original = ctrl._solve_linearized
+
+        def recording(lin, x_ref, u_ref, bounds):
+            self.passes.append((lin.x[0].copy(), lin.u.copy(), lin.d.copy(), x_ref.copy(), u_ref.copy(),
+                                dict(bounds)))
+            return original(lin, x_ref, u_ref, bounds)
+
+        ctrl._solve_linearized = recording
+
+    def reset(self):
+        self.ctrl.reset()
+
+    def solve(self, x, x_ref, u_ref, d):
+        return self.ctrl.solve(x, x_ref, u_ref, d)
+
+
+@pytest.fixture(scope="module", params=["climb", "spiral"])
+def recorded(request, model, climb, spiral):
+    """Every pass of the iterated controller (defaults, and the hover reading of (16) where (15) binds)."""
+    scenario = climb if request.param == "climb" else spiral
+    out = []
+    for warm in ("paper", "hover"):
+        ctrl = make_controller("iterated", model, scenario, warm_start=warm)
+        rec = Recorder(ctrl)
+        simulate(rec, scenario, n_steps=STEPS, raise_errors=True)
+        out.append((make_controller("iterated", model, scenario, warm_start=warm), rec.passes))
+    return request.param, out
+
+
+def _lin(data, nx):
+    return Linearization(x=data.x, u=data.u, d=data.d, A=data.A, B_u=data.B_u, B_d=data.B_d,
+                         residual=np.zeros((data.u.shape[0], nx)))
+
+
+def _cvxpy_condensed(ctrl):
+    """H and f of the condensed QP cvxpy compiles from the problem without its cones, on ``du`` stage-major."""
+    adapter = ctrl._backend_impl.qp.adapter
+    compiled, plan = adapter.compiled, adapter.plan
+    compiled.read_parameters()
+    P_values, q, A_values, b, _ = compiled.form_values()
+    H, f, _, _ = plan.condense(P_values, q, A_values, b)
+    du_index, du_sign = next((index, sign) for var, index, sign in compiled._primal_maps if var is ctrl.du)
+    position = {int(p): k for k, p in enumerate(du_index.ravel())}  # program column -> du entry (C order)
+    free = plan.perm[plan.n_pivots:]
+    order = np.array([position[int(col)] for col in free])
+    sign = du_sign.ravel()[order]
+    n = order.size
+    H_du, f_du = np.zeros((n, n)), np.zeros(n)
+    H_du[np.ix_(order, order)] = H * np.outer(sign, sign)
+    f_du[order] = f * sign
+    return H_du, f_du
+
+
+def _close(a, b, rtol):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.max(np.abs(a - b))) <= rtol * max(1.0, float(np.max(np.abs(b))))
+
+
+def test_pass_data_equal_the_cvxpy_problem(recorded):
+    name, runs = recorded
+    checked = 0
+    for ctrl, passes in runs:
+        fp = fast_pass(ctrl)
+        for x, u, d, x_ref, u_ref, _ in passes[::EVERY]:
+            data, P, L_P = fp.linearize(x, u, d, x_ref, u_ref)
+            lin = ctrl._linearize(x, u, d)
+            ctrl._update_terminal(lin)
+            assert P is ctrl.P  # the same terminal weight (Sec. 5.1: at the rollout's terminal heading)
+            np.testing.assert_array_equal(data.x, lin.x)  # the same rollout function: the same bits
+            np.testing.assert_array_equal(data.A, lin.A)
+            np.testing.assert_array_equal(data.B_u, lin.B_u)
+            np.testing.assert_array_equal(data.B_d, lin.B_d)
+            ctrl._prepare(lin, x_ref, u_ref, ctrl._instant_bounds(lin, x_ref, u_ref))
+            H, f = _cvxpy_condensed(ctrl)
+            assert _close(data.H, H, 1e-10), name
+            assert _close(data.f, f, 1e-10), name
+            assert _close(data.J0, ctrl.nominal_cost(lin, x_ref, u_ref), 1e-10)
+            assert _close(data.J0_delta, ctrl._instant_bounds(lin, x_ref, u_ref)["J0_delta"], 1e-10)
+            assert _close(data.width, ctrl.tube(lin), 1e-10)
+            np.testing.assert_allclose(data.lower.reshape(u.shape), ctrl.du_lower.value, rtol=0, atol=0)
+            np.testing.assert_allclose(data.upper.reshape(u.shape), ctrl.du_upper.value, rtol=0, atol=0)
+            # The residual and the prediction at a random point equal cvxpy's expressions there.
+            y = np.random.default_rng(checked).uniform(data.lower, data.upper)
+            dx = (data.S @ y).reshape(x_ref.shape)
+            ctrl.du.value, ctrl.dx.value = y.reshape(u.shape), dx
+            np.testing.assert_allclose(lin.predict(np.zeros(x.size), y.reshape(u.shape)), data.x + dx, rtol=1e-12,
+                                       atol=1e-12)
+            r = data.M @ y + data.m
+            np.testing.assert_allclose(r, ctrl.cost_residual.value, rtol=1e-10, atol=1e-10)
+            values = conesolve.values(fp.cone_data(data), y)
+            assert values.J_delta == pytest.approx(float(ctrl.J_delta.value), rel=1e-10)
+            checked += 1
+    assert checked >= 2 * STEPS // EVERY  # at least a pass per step, both readings of (16)
+
+
+def test_compiled_pass_function_is_the_vm_bit_for_bit(model, climb):
+    ctrl = make_controller("iterated", model, climb)
+    vm = fast_pass(ctrl, compiled=False).function
+    compiled = fast_pass(ctrl, compiled=True).function
+    assert compiled.mode == "compiled" and vm.mode == "vm"
+    x_ref, u_ref = climb.reference(np.arange(4) * climb.Ts)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x = climb.x0 + 0.05 * rng.standard_normal(climb.x0.size)
+        u = u_ref[:3] + rng.uniform(-50, 50, (3, 4))
+        d = rng.uniform(-1, 1, (3, 3))
+        a, b = vm(x, u, d, x_ref, u_ref[:3], ctrl._L_P), compiled(x, u, d, x_ref, u_ref[:3], ctrl._L_P)
+        for field in ("x", "A", "H", "f", "M", "m", "S", "width", "weights"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+        assert a.J0 == b.J0 and a.J0_delta == b.J0_delta
+
+
+def _clarabel(ctrl, data, x_ref, u_ref, bounds):
+    """The whole problem of the pass by the controller's cone solver (Clarabel, in place): status, J."""
+    ctrl._prepare(_lin(data, ctrl.model.nx), x_ref, u_ref, bounds)
+    outcome = ctrl._backend_impl.full.solve()
+    return outcome.status, ctrl._cost_value() if ctrl.du.value is not None else np.nan
+
+
+def test_pass_solution_equals_problem_solve(recorded):
+    name, runs = recorded
+    ctrl, passes = runs[0]
+    fp = fast_pass(ctrl)
+    for x, u, d, x_ref, u_ref, bounds in passes[::EVERY * 3]:
+        data, _, _ = fp.linearize(x, u, d, x_ref, u_ref)
+        sol = fp.solve(data, bounds["J0"], bounds["J0_delta"])
+        ctrl._prepare(_lin(data, ctrl.model.nx), x_ref, u_ref, bounds)
+        value = ctrl.problem.solve(solver="CLARABEL")
+        assert ctrl.problem.status == "optimal"
+        assert sol.status == "optimal"
+        assert sol.J == pytest.approx(value, rel=1e-6), name
+        np.testing.assert_allclose(sol.du, ctrl.du.value, atol=1e-3 * (1 + np.abs(sol.du).max()))
+
+
+def test_structured_cone_solve_gives_clarabels_value(recorded):
+    """Every pass whose QP point violates (15) or (21): the certified cone solve against Clarabel on the whole."""
+    name, runs = recorded
+    seen, bound15 = 0, 0
+    for ctrl, passes in runs:
+        fp = fast_pass(ctrl)
+        for x, u, d, x_ref, u_ref, bounds in passes:
+            data, _, _ = fp.linearize(x, u, d, x_ref, u_ref)
+            sol = fp.solve(data, bounds["J0"], bounds["J0_delta"])
+            if sol.path == "qp":
+                continue
+            seen += 1
+            assert sol.path == "sqp", f"{name}: a certificate failed ({sol.certificate})"
+            status, value = _clarabel(ctrl, data, x_ref, u_ref, bounds)
+            assert status == "optimal"
+            assert sol.J == pytest.approx(value, rel=1e-6), name
+            assert all(v <= conesolve.KKT_TOL for v in sol.certificate.values())
+            # Where (15) and (21) are both tight the multipliers are not unique ((15) bounds the objective
+            # itself); count the solves where Clarabel's interior point puts weight on (15).
+            bound15 += ctrl.dual("(15)") > 1e-4
+    assert seen >= 10, f"{name}: too few cone solves recorded ({seen}) for the test to mean anything"
+    if name == "climb":
+        assert bound15 > 0  # the hover reading makes (15) tight at later passes (docs/design.md, decision 10)
+
+
+def test_certificate_refuses_a_point_that_is_not_the_optimum(recorded):
+    name, runs = recorded
+    ctrl, passes = runs[0]
+    fp = fast_pass(ctrl)
+    for x, u, d, x_ref, u_ref, bounds in passes:
+        data, _, _ = fp.linearize(x, u, d, x_ref, u_ref)
+        sol = fp.solve(data, bounds["J0"], bounds["J0_delta"])
+        if sol.path != "sqp":
+            continue
+        cone = fp.cone_data(data)
+        good = conesolve.kkt_residuals(cone, bounds["J0"], bounds["J0_delta"], sol.du.ravel(), sol.lam15, sol.lam21,
+                                       sol.mu)
+        assert max(good.values()) <= conesolve.KKT_TOL
+        for y, lam21 in ((sol.du.ravel() * (1 + 1e-3), sol.lam21), (sol.du.ravel(), 0.0),
+                         (sol.du.ravel(), 2 * sol.lam21)):
+            bad = conesolve.kkt_residuals(cone, bounds["J0"], bounds["J0_delta"], y, sol.lam15, lam21, sol.mu)
+            assert max(bad.values()) > conesolve.KKT_TOL
+        # With one iteration the certificate fails (the start is the QP point) and the fallback settles the pass.
+        called = []
+
+        def fallback(pass_data, called=called):
+            called.append(pass_data)
+            return "fallback"
+
+        short = fast_pass(ctrl, cone_iterations=1)
+        assert short.solve(data, bounds["J0"], bounds["J0_delta"], fallback=fallback) == "fallback"
+        assert called and called[0] is data
+        return
+    pytest.skip(f"{name}: no cone solve among the recorded passes")
+
+
+def test_pass_function_refuses_wrong_constants(model, climb):
+    ctrl = make_controller("iterated", model, climb)
+    from contractive_mpc.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match="L_Q"):
+        PassFunction(model, 3, np.eye(3), ctrl._L_R, ctrl.u_lower, ctrl.u_upper, compiled=False)
+    with pytest.raises(InvalidInputError, match="cones"):
+        FastPass(model, 3, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper, ctrl._terminal_weight, cones=("(99)",))
