@@ -298,21 +298,6 @@ class DiscreteModel:
                 self._maps[key] = base.map(n) if n > 1 else base
         return self._maps[key]
 
-    def rollout_function(self, n: int) -> ca.Function:
-        """The CasADi function behind :meth:`rollout_jacobians` at horizon ``n``, for building on it.
-
-        ``(x0 (nx), U (nu, n), D (nd, n)) -> (X (nx, n), A (nx, n nx), B_u (nx, n nu), B_d (nx, n nd))``,
-        the Jacobians of the stages side by side (a ``mapaccum`` of one RK4 step and its
-        Jacobians). A function that calls it evaluates the same arithmetic, bit for bit
-        (:mod:`contractive_mpc.fastpath.passdata` generates one pass of a controller around it).
-
-        Parameters
-        ----------
-        n : int
-            Horizon N.
-        """
-        return self._mapped("rollout_jac", positive_int("n", n))
-
     def step(self, x, u, d=None) -> np.ndarray:
         """One sampling period of the plant, ``x_{k+1} = F(x_k, u_k, d_k)`` (1).
 

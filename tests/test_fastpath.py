@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from conftest import make_controller
 
+from contractive_mpc.algorithms.base import PassBounds
 from contractive_mpc.fastpath import conesolve
 from contractive_mpc.fastpath.fastpass import FastPass
 from contractive_mpc.fastpath.passdata import PassFunction
-from contractive_mpc.linearization import Linearization
 from contractive_mpc.simulation import simulate
 
 STEPS = 40  # closed-loop steps per maneuver whose passes are recorded
@@ -26,8 +26,15 @@ EVERY = 4  # a recorded state every EVERY steps
 
 def fast_pass(ctrl, compiled=False, **kwargs) -> FastPass:
     cones = [label for label in ("(15)", "(21)") if label in ctrl.constraints]
-    return FastPass(ctrl.model, ctrl.horizon, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper, ctrl._terminal_weight,
-                    cones=cones, remainder_M=ctrl.remainder.M, wind_bound=ctrl.wind_bound, compiled=compiled, **kwargs)
+    return FastPass(ctrl.model, ctrl.horizon, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper, cones=cones,
+                    remainder_M=ctrl.remainder.M, wind_bound=ctrl.wind_bound, compiled=compiled, **kwargs)
+
+
+def pass_data(fp, ctrl, x, u, d, x_ref, u_ref):
+    """The pass data around the rollout from x under u, with the controller's terminal weight there (Sec. 5.1)."""
+    lin = ctrl.linearize(x, u, d)
+    ctrl._update_terminal(lin)
+    return fp.data(lin, x_ref, u_ref, ctrl._L_P)
 
 
 class Recorder:
@@ -37,14 +44,14 @@ class Recorder:
         self.ctrl = ctrl
         self.model, self.horizon, self.name = ctrl.model, ctrl.horizon, ctrl.name
         self.passes = []
-        original = ctrl._solve_linearized
+        original = ctrl.solve_pass
 
         def recording(lin, x_ref, u_ref, bounds):
             self.passes.append((lin.x[0].copy(), lin.u.copy(), lin.d.copy(), x_ref.copy(), u_ref.copy(),
-                                dict(bounds)))
+                                {"J0": bounds.J0, "J0_delta": bounds.J0_delta}))
             return original(lin, x_ref, u_ref, bounds)
 
-        ctrl._solve_linearized = recording
+        ctrl.solve_pass = recording
 
     def reset(self):
         self.ctrl.reset()
@@ -59,16 +66,11 @@ def recorded(request, model, climb, spiral):
     scenario = climb if request.param == "climb" else spiral
     out = []
     for warm in ("paper", "hover"):
-        ctrl = make_controller("iterated", model, scenario, warm_start=warm)
+        ctrl = make_controller("iterated", model, scenario, warm_start=warm, qp_solver=None)  # the cvxpy path
         rec = Recorder(ctrl)
         simulate(rec, scenario, n_steps=STEPS, raise_errors=True)
         out.append((make_controller("iterated", model, scenario, warm_start=warm), rec.passes))
     return request.param, out
-
-
-def _lin(data, nx):
-    return Linearization(x=data.x, u=data.u, d=data.d, A=data.A, B_u=data.B_u, B_d=data.B_d,
-                         residual=np.zeros((data.u.shape[0], nx)))
 
 
 def _cvxpy_condensed(ctrl):
@@ -101,20 +103,14 @@ def test_pass_data_equal_the_cvxpy_problem(recorded):
     for ctrl, passes in runs:
         fp = fast_pass(ctrl)
         for x, u, d, x_ref, u_ref, _ in passes[::EVERY]:
-            data, P, L_P = fp.linearize(x, u, d, x_ref, u_ref)
-            lin = ctrl._linearize(x, u, d)
-            ctrl._update_terminal(lin)
-            assert P is ctrl.P  # the same terminal weight (Sec. 5.1: at the rollout's terminal heading)
-            np.testing.assert_array_equal(data.x, lin.x)  # the same rollout function: the same bits
-            np.testing.assert_array_equal(data.A, lin.A)
-            np.testing.assert_array_equal(data.B_u, lin.B_u)
-            np.testing.assert_array_equal(data.B_d, lin.B_d)
-            ctrl._prepare(lin, x_ref, u_ref, ctrl._instant_bounds(lin, x_ref, u_ref))
+            data = pass_data(fp, ctrl, x, u, d, x_ref, u_ref)
+            lin = data.lin
+            ctrl.set_parameters(lin, x_ref, u_ref, ctrl.bounds_at(lin, x_ref, u_ref))
             H, f = _cvxpy_condensed(ctrl)
             assert _close(data.H, H, 1e-10), name
             assert _close(data.f, f, 1e-10), name
             assert _close(data.J0, ctrl.nominal_cost(lin, x_ref, u_ref), 1e-10)
-            assert _close(data.J0_delta, ctrl._instant_bounds(lin, x_ref, u_ref)["J0_delta"], 1e-10)
+            assert _close(data.J0_delta, ctrl.bounds_at(lin, x_ref, u_ref).J0_delta, 1e-10)
             assert _close(data.width, ctrl.tube(lin), 1e-10)
             np.testing.assert_allclose(data.lower.reshape(u.shape), ctrl.du_lower.value, rtol=0, atol=0)
             np.testing.assert_allclose(data.upper.reshape(u.shape), ctrl.du_upper.value, rtol=0, atol=0)
@@ -122,7 +118,7 @@ def test_pass_data_equal_the_cvxpy_problem(recorded):
             y = np.random.default_rng(checked).uniform(data.lower, data.upper)
             dx = (data.S @ y).reshape(x_ref.shape)
             ctrl.du.value, ctrl.dx.value = y.reshape(u.shape), dx
-            np.testing.assert_allclose(lin.predict(np.zeros(x.size), y.reshape(u.shape)), data.x + dx, rtol=1e-12,
+            np.testing.assert_allclose(lin.predict(np.zeros(x.size), y.reshape(u.shape)), lin.x + dx, rtol=1e-12,
                                        atol=1e-12)
             r = data.M @ y + data.m
             np.testing.assert_allclose(r, ctrl.cost_residual.value, rtol=1e-10, atol=1e-10)
@@ -143,17 +139,22 @@ def test_compiled_pass_function_is_the_vm_bit_for_bit(model, climb):
         x = climb.x0 + 0.05 * rng.standard_normal(climb.x0.size)
         u = u_ref[:3] + rng.uniform(-50, 50, (3, 4))
         d = rng.uniform(-1, 1, (3, 3))
-        a, b = vm(x, u, d, x_ref, u_ref[:3], ctrl._L_P), compiled(x, u, d, x_ref, u_ref[:3], ctrl._L_P)
-        for field in ("x", "A", "H", "f", "M", "m", "S", "width", "weights"):
+        lin = ctrl.linearize(x, u, d)
+        a, b = vm(lin, x_ref, u_ref[:3], ctrl._L_P), compiled(lin, x_ref, u_ref[:3], ctrl._L_P)
+        for field in ("flat", "H", "f", "M", "m", "S", "width", "weights"):
             np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
         assert a.J0 == b.J0 and a.J0_delta == b.J0_delta
 
 
+def _bounds(bounds):
+    return PassBounds(J0=bounds["J0"], J0_delta=bounds["J0_delta"])
+
+
 def _clarabel(ctrl, data, x_ref, u_ref, bounds):
     """The whole problem of the pass by the controller's cone solver (Clarabel, in place): status, J."""
-    ctrl._prepare(_lin(data, ctrl.model.nx), x_ref, u_ref, bounds)
-    outcome = ctrl._backend_impl.full.solve()
-    return outcome.status, ctrl._cost_value() if ctrl.du.value is not None else np.nan
+    ctrl.set_parameters(data.lin, x_ref, u_ref, _bounds(bounds))
+    outcome = ctrl._backend_impl.full.solve()  # the whole problem, by Clarabel (not the screening's QP first)
+    return outcome.status, ctrl.cost_value() if ctrl.du.value is not None else np.nan
 
 
 def test_pass_solution_equals_problem_solve(recorded):
@@ -161,9 +162,9 @@ def test_pass_solution_equals_problem_solve(recorded):
     ctrl, passes = runs[0]
     fp = fast_pass(ctrl)
     for x, u, d, x_ref, u_ref, bounds in passes[::EVERY * 3]:
-        data, _, _ = fp.linearize(x, u, d, x_ref, u_ref)
+        data = pass_data(fp, ctrl, x, u, d, x_ref, u_ref)
         sol = fp.solve(data, bounds["J0"], bounds["J0_delta"])
-        ctrl._prepare(_lin(data, ctrl.model.nx), x_ref, u_ref, bounds)
+        ctrl.set_parameters(data.lin, x_ref, u_ref, _bounds(bounds))
         value = ctrl.problem.solve(solver="CLARABEL")
         assert ctrl.problem.status == "optimal"
         assert sol.status == "optimal"
@@ -178,7 +179,7 @@ def test_structured_cone_solve_gives_clarabels_value(recorded):
     for ctrl, passes in runs:
         fp = fast_pass(ctrl)
         for x, u, d, x_ref, u_ref, bounds in passes:
-            data, _, _ = fp.linearize(x, u, d, x_ref, u_ref)
+            data = pass_data(fp, ctrl, x, u, d, x_ref, u_ref)
             sol = fp.solve(data, bounds["J0"], bounds["J0_delta"])
             if sol.path == "qp":
                 continue
@@ -201,7 +202,7 @@ def test_certificate_refuses_a_point_that_is_not_the_optimum(recorded):
     ctrl, passes = runs[0]
     fp = fast_pass(ctrl)
     for x, u, d, x_ref, u_ref, bounds in passes:
-        data, _, _ = fp.linearize(x, u, d, x_ref, u_ref)
+        data = pass_data(fp, ctrl, x, u, d, x_ref, u_ref)
         sol = fp.solve(data, bounds["J0"], bounds["J0_delta"])
         if sol.path != "sqp":
             continue
@@ -234,4 +235,4 @@ def test_pass_function_refuses_wrong_constants(model, climb):
     with pytest.raises(InvalidInputError, match="L_Q"):
         PassFunction(model, 3, np.eye(3), ctrl._L_R, ctrl.u_lower, ctrl.u_upper, compiled=False)
     with pytest.raises(InvalidInputError, match="cones"):
-        FastPass(model, 3, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper, ctrl._terminal_weight, cones=("(99)",))
+        FastPass(model, 3, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper, cones=("(99)",))

@@ -47,6 +47,7 @@ from ..errors import ConstraintError, InvalidInputError, ProblemCompiledError, P
 from ..linearization import Linearization, linearize_rollout
 from ..validation import as_array, choice, positive_int, weight_matrix
 from . import describe as _describe
+from . import fast as _fast
 from .backends import BACKENDS, IN_PLACE_SOLVERS, SCREEN_RTOL, ConeCheck, SolveOutcome, generic_check, make_backend
 from .backends.solvers import check_options, is_linear_constraint, solver_name
 from .extension import ConstraintGroups, Prediction, build_group
@@ -211,10 +212,12 @@ class PassOutcome:
     bounds : PassBounds
         The bounds the pass was solved with.
     path : str
-        ``"qp"`` or ``"socp"`` (:attr:`SolveResult.path`).
+        ``"qp"`` (the problem without its cones settled it), ``"socp"`` (the cone solver) or
+        ``"sqp"`` (the fast route's certified cone solve on the condensed inputs, :mod:`.fast`);
+        :attr:`SolveResult.path` is ``"socp"`` when any pass was ``"socp"`` or ``"sqp"``.
     solver : str
         The solver that settled the solve (the QP solver on the ``"qp"`` path of a screened
-        problem, the cone solver on ``"socp"``).
+        problem, the cone solver on ``"socp"``, ``"DAQP-SQP"`` on ``"sqp"``).
     u, x : numpy.ndarray or None
         ``u^r + du*`` and ``x^r + dx*``.
     J : float
@@ -495,6 +498,8 @@ class ConvexController:
 
     def _compile(self) -> None:
         """Build the backend: compile the problem (and its QP) for the solvers; refuse what cannot work."""
+        self._fast_route = None  # decided at the first pass (fast_route), after every add_constraint
+        self._fast_decided = False
         cone_labels = [label for label, group in self._groups.items()
                        if not all(is_linear_constraint(c) for c in group)]
         checks = [self._cone_check(label) for label in cone_labels]
@@ -628,6 +633,13 @@ class ConvexController:
             ``accepted`` False when the solve is infeasible, failed or inaccurate beyond
             :data:`FEASIBILITY_TOL`; the status is kept either way.
         """
+        route = self.fast_route()
+        if route is not None:
+            fast = route.solve(lin, x_ref, u_ref, bounds.J0, bounds.J0_delta)
+            if fast is not None:
+                return self._fast_outcome(route, lin, x_ref, u_ref, bounds, *fast)
+            # The cone solve's certificate failed: the cvxpy path (Clarabel on the whole problem) settles it.
+            route.pending = None
         self.set_parameters(lin, x_ref, u_ref, bounds)  # hook 5
         outcome = self.optimize()
         common = dict(status=outcome.status, lin=lin, bounds=bounds, path=outcome.path, solver=outcome.solver)
@@ -635,6 +647,35 @@ class ConvexController:
             return PassOutcome(accepted=False, **common)
         return PassOutcome(accepted=True, u=lin.u + self.du.value, x=lin.x + self.dx.value, J=self.cost_value(),
                            active=self.active_constraints(), fields=MappingProxyType(self.pass_fields(lin)),
+                           **common)
+
+    def fast_route(self):
+        """The fast route of :meth:`solve_pass` (:mod:`.fast`), or None when this controller takes the cvxpy path.
+
+        Decided at the first pass (constraints of yours may be added until then).
+        """
+        if not self._fast_decided:
+            self._fast_decided = True
+            self._fast_route = _fast.FastRoute(self) if _fast.ineligibility(self) is None else None
+        return self._fast_route
+
+    def _fast_outcome(self, route, lin: Linearization, x_ref, u_ref, bounds: PassBounds, data, sol) -> PassOutcome:
+        """The :class:`PassOutcome` of a pass the fast route settled.
+
+        Its Parameters, solution and multipliers are written into the cvxpy objects by :meth:`conclude`,
+        :meth:`dual` or :meth:`active_constraints`, whichever comes first: once per step, not per pass.
+        """
+        route.pending = (data, sol, bounds, x_ref, u_ref)
+        self._solved = True
+        self._last_path = "qp" if sol.path == "qp" else "socp"
+        solver = "DAQP" if sol.path == "qp" else "DAQP-SQP"
+        common = dict(status=sol.status, lin=lin, bounds=bounds, path=sol.path, solver=solver)
+        if sol.du is None:
+            return PassOutcome(accepted=False, **common)
+        x = lin.x + (data.S @ sol.du.ravel()).reshape(lin.x.shape)
+        fields = {"J_delta": sol.J_delta} if route.tube else {}
+        return PassOutcome(accepted=True, u=lin.u + sol.du, x=x, J=sol.J, fields=MappingProxyType(fields),
+                           active=route.active(sol, bounds.J0, bounds.J0_delta, ACTIVE_DUAL_TOL, ACTIVE_MARGIN_TOL),
                            **common)
 
     def conclude(self, passes: tuple[PassOutcome, ...], accepted: PassOutcome | None, instant: PassBounds, *,
@@ -657,8 +698,11 @@ class ConvexController:
         **fields
             Further :class:`SolveResult` fields (``iterations``, ...).
         """
-        path = "socp" if any(p.path == "socp" for p in passes) else "qp"
-        solver = next(p.solver for p in reversed(passes) if p.path == path)
+        if self._fast_route is not None:
+            self._fast_route.flush()
+        # "socp" when a cone constraint shaped a pass: the cone solver's or the fast route's cone solve ("sqp").
+        path = "socp" if any(p.path in ("socp", "sqp") for p in passes) else "qp"
+        solver = next(p.solver for p in reversed(passes) if (p.path == "qp") == (path == "qp"))
         if accepted is not None:
             extra = {k: v for k, v in accepted.fields.items() if k in _RESULT_FIELDS}
             extra.update(self.step_fields(accepted.u, accepted.lin, x, d, accepted))  # hook 7
@@ -692,6 +736,8 @@ class ConvexController:
             Status, objective value, which path settled it (``"qp"`` or ``"socp"``) and by
             which solver.
         """
+        if self._fast_route is not None:
+            self._fast_route.pending = None  # the values written now are this solve's
         outcome = self._backend_impl.solve()
         self._solved = True
         self._last_path = outcome.path
@@ -724,6 +770,8 @@ class ConvexController:
         A cone bound counts only when its relative margin is below :data:`ACTIVE_MARGIN_TOL`
         too (an interior point leaves small multipliers on a cone that holds with room).
         """
+        if self._fast_route is not None:
+            self._fast_route.flush()
         out = []
         # A solve settled by the QP-first screening has the cones' multipliers at 0 exactly.
         labels = self._linear_inequality_labels if self._last_path == "qp" else self._inequality_labels
@@ -754,6 +802,8 @@ class ConvexController:
             bound (15), (21), written ``|r| <= sqrt(bound)``, the multiplier of the paper's
             form ``J <= bound`` (:meth:`ConeBound.paper_dual`).
         """
+        if self._fast_route is not None:
+            self._fast_route.flush()
         values = [c.dual_value for c in self._groups[label]]
         if any(v is None for v in values):
             return None
@@ -770,6 +820,8 @@ class ConvexController:
         """
         self._previous = None
         self._backend_impl.reset()
+        if self._fast_route is not None:
+            self._fast_route.reset()
 
     # ------------------------------------------------------------------ reading the math
     def describe(self) -> str:

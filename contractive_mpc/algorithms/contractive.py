@@ -46,6 +46,9 @@ class ContractiveNMPC(PlainNMPC):
     """
 
     name = "contractive"
+    #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
+    #: package's classes itself, so that a subclass of yours takes the cvxpy path.
+    fast_cones = ("(15)",)
     compile_memory_quadratic = 0.12  # fit of the measured compile peak (docs/design.md, "Facts measured")
 
     def constraint_groups(self) -> dict[str, list[cp.Constraint]]:

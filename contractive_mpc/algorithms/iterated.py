@@ -130,6 +130,9 @@ class IteratedRobustNMPC(TubeRobustNMPC):
     """
 
     name = "iterated"
+    #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
+    #: package's classes itself, so that a subclass of yours takes the cvxpy path.
+    fast_cones = ("(15)", "(21)")
 
     def __init__(self, model, Q, R, *, max_iterations: int = 3, tolerance: float = 0.1,
                  bounds: str = "previous_pass", **kwargs):

@@ -60,6 +60,9 @@ class PlainNMPC(ConvexController):
     """
 
     name = "plain"
+    #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
+    #: package's classes itself, so that a subclass of yours takes the cvxpy path.
+    fast_cones = ()
 
     # ------------------------------------------------------------------ the problem (14)
     def cost(self) -> cp.Expression:
@@ -193,6 +196,9 @@ class PlainNMPC(ConvexController):
     # ------------------------------------------------------------------ the cost in numpy
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
         """The bound ``J0`` of (15) for a pass around ``lin``: the cost (12) of ``du = 0``."""
+        route = self.fast_route()
+        if route is not None:  # from the pass function's arrays (algorithms/fast.py)
+            return PassBounds(J0=route.data(lin, x_ref, u_ref).J0)
         self._update_terminal(lin)
         return PassBounds(J0=self.nominal_cost(lin, x_ref, u_ref))
 

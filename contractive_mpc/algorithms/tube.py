@@ -137,6 +137,9 @@ class TubeRobustNMPC(ContractiveNMPC):
     """
 
     name = "tube"
+    #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
+    #: package's classes itself, so that a subclass of yours takes the cvxpy path.
+    fast_cones = ("(15)", "(21)")
     compile_memory_quadratic = 0.37  # fit of the measured compile peaks (docs/design.md, "Facts measured")
 
     def __init__(self, model: DiscreteModel, Q, R, *, wind_bound: float = 1.0,
@@ -197,6 +200,10 @@ class TubeRobustNMPC(ContractiveNMPC):
     # ------------------------------------------------------------------ one pass
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
         """``J0`` of (15) and ``J0^Delta`` of (21): the costs of ``du = 0`` around ``lin``."""
+        route = self.fast_route()
+        if route is not None:  # from the pass function's arrays (algorithms/fast.py)
+            data = route.data(lin, x_ref, u_ref)
+            return PassBounds(J0=data.J0, J0_delta=data.J0_delta)
         J0 = super().bounds_at(lin, x_ref, u_ref).J0
         return PassBounds(J0=J0, J0_delta=self._worst_case_cost(lin.x - x_ref, lin.u - u_ref,
                                                                 self._tube_and_weights(lin)[1]))
@@ -225,6 +232,11 @@ class TubeRobustNMPC(ContractiveNMPC):
         """The half-widths along ``lin`` and their weights ``|L_Q w_i|``, ``|L_P w_N|`` (cached for the last)."""
         if self._tube_cache is not None and self._tube_cache[0] is lin:
             return self._tube_cache[1:]
+        route = self.fast_route() if self._solved else None
+        if route is not None:  # the pass function's widths (algorithms/fast.py): the same recursion, compiled
+            data = route.data(lin)
+            self._tube_cache = (lin, data.width, data.weights)
+            return data.width, data.weights
         rho_d = self.wind_bound + np.abs(lin.d)  # the true disturbance is anywhere in [-b, b]
         width = outer_tube(lin, self.remainder, rho_d)
         weights = self._tube_weights(width)

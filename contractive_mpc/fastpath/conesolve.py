@@ -30,8 +30,7 @@ the multipliers, the step ``p`` solves the QP
 (12 variables, 24 bounds, 2 rows: DAQP in about 5 us), whose multipliers of the two rows are
 the next ``l15, l21``. Both constraints are convex, so their linearizations contain the
 feasible set; near the solution the iteration is Newton's method on the KKT conditions and
-converges quadratically (measured: 2-5 iterations from the QP point of the screening). It
-stops when the step is below ``1e-12`` relative.
+converges quadratically. It stops at the first iterate that the certificate below accepts.
 
 Exact by certificate
 --------------------
@@ -64,8 +63,6 @@ BOX_TOL = 1e-9
 #: Iterations of the sequential QP at most (measured: 2-5 suffice from the screening's QP point).
 MAX_ITERATIONS = 30
 
-#: The step, relative to ``1 + |y|``, below which the iteration stops.
-STEP_TOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -223,35 +220,85 @@ class ConeSolution:
     residuals: dict
 
 
-def kkt_residuals(data: ConeData, b15: float, b21: float, y, lam15: float, lam21: float, mu, *,
-                  functions: ConeFunctions | None = None) -> dict:
+def _assemble(J, J_delta, dual, violation, comp_box, b15, b21, lam15, lam21) -> dict:
+    """The certificate's residuals (:func:`kkt_residuals`) from the functions' values and the box's residuals."""
+    if not (np.isfinite(J_delta) and np.isfinite(dual)):
+        return {"primal": np.inf, "dual": np.inf, "complementarity": np.inf, "sign": np.inf}
+    primal = max((J - b15) / max(1.0, b15), (J_delta - b21) / max(1.0, b21), violation * KKT_TOL / BOX_TOL, 0.0)
+    comp = max(lam15 * abs(b15 - J), lam21 * abs(b21 - J_delta), comp_box) / max(1.0, J)
+    return {"primal": primal, "dual": dual, "complementarity": comp, "sign": max(-lam15, -lam21, 0.0)}
+
+
+def _residuals(data: ConeData, b15, b21, y, lam15, lam21, mu, J, J_delta, grad_J, grad_delta) -> dict:
+    """The certificate's residuals from the functions' values at ``y``, the box's in numpy."""
+    if not np.all(np.isfinite(grad_delta)):
+        return _assemble(J, np.nan, np.nan, 0.0, 0.0, b15, b21, lam15, lam21)
+    stationarity = grad_J * (1.0 + lam15) + lam21 * grad_delta + mu
+    dual = float(np.max(np.abs(stationarity))) / max(1.0, float(np.max(np.abs(grad_J))))
+    violation = max(float(np.max(data.lower - y)), float(np.max(y - data.upper)), 0.0)
+    slack = np.where(mu > 0.0, data.upper - y, y - data.lower)  # the box side each multiplier belongs to
+    comp_box = float(np.max(np.abs(mu) * np.abs(slack)))
+    return _assemble(J, J_delta, dual, violation, comp_box, b15, b21, lam15, lam21)
+
+
+def kkt_residuals(data: ConeData, b15: float, b21: float, y, lam15: float, lam21: float, mu) -> dict:
     """The KKT residuals of the cone program at a primal-dual point (module docstring), each relative.
+
+    Parameters
+    ----------
+    data : ConeData
+    b15, b21 : float
+        Right-hand sides of (15) and (21), ``J <= b15``, ``J^Delta <= b21``.
+    y : numpy.ndarray
+        The input moves.
+    lam15, lam21 : float
+        Multipliers of (15) and (21) in that form.
+    mu : numpy.ndarray
+        Multipliers of the box (positive at an upper bound, negative at a lower one).
 
     Returns
     -------
     dict
         ``primal`` (worst relative violation of (15), (21), and of the box in absolute units
-        over ``BOX_TOL / KKT_TOL``), ``dual`` (stationarity), ``complementarity`` and ``sign``
-        (worst wrong-signed multiplier), all to be compared with :data:`KKT_TOL`.
+        scaled by ``KKT_TOL / BOX_TOL``), ``dual`` (stationarity relative to ``max(1, |grad J|)``),
+        ``complementarity`` (relative to ``max(1, J)``) and ``sign`` (a negative multiplier of
+        (15) or (21)), each to be compared with :data:`KKT_TOL`.
     """
-    v = (functions or ConeFunctions(data))(y)
-    if not np.all(np.isfinite(v.grad_delta)):
-        return {"primal": np.inf, "dual": np.inf, "complementarity": np.inf, "sign": np.inf}
-    scale_J = max(1.0, v.J)
-    box = max(float(np.max(data.lower - y, initial=0.0)), float(np.max(y - data.upper, initial=0.0)))
-    primal = max((v.J - b15) / max(1.0, b15), (v.J_delta - b21) / max(1.0, b21), box * KKT_TOL / BOX_TOL, 0.0)
-    stationarity = v.grad_J * (1.0 + lam15) + lam21 * v.grad_delta + mu
-    dual = float(np.max(np.abs(stationarity))) / max(1.0, float(np.max(np.abs(v.grad_J))))
-    at_upper = np.maximum(mu, 0.0) * np.maximum(data.upper - y, 0.0)
-    at_lower = np.maximum(-mu, 0.0) * np.maximum(y - data.lower, 0.0)
-    comp = max(lam15 * abs(b15 - v.J), lam21 * abs(b21 - v.J_delta), float(np.max(at_upper, initial=0.0)),
-               float(np.max(at_lower, initial=0.0))) / scale_J
-    sign = max(-lam15, -lam21, 0.0)
-    return {"primal": primal, "dual": dual, "complementarity": comp, "sign": sign}
+    v = ConeFunctions(data)(np.asarray(y, dtype=float))
+    return _residuals(data, b15, b21, np.asarray(y, dtype=float), lam15, lam21, np.asarray(mu, dtype=float), v.J,
+                      v.J_delta, v.grad_J, v.grad_delta)
 
 
-def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, max_iterations: int = MAX_ITERATIONS,
-          daqp_settings: dict | None = None) -> ConeSolution:
+def numpy_evaluator(data: ConeData, b15: float, b21: float):
+    """``evaluate(y, l15, l21, mu) -> (J, J^Delta, residuals, grad J, grad J^Delta, W)`` in numpy.
+
+    The reference form of the compiled :class:`~.conefunction.ConeFunction` (``residuals`` the
+    dict of :func:`kkt_residuals`).
+    """
+    fn = ConeFunctions(data)
+
+    def evaluate(y, lam15=0.0, lam21=0.0, mu=None):
+        v = fn(y, hessian=True)
+        W = (1.0 + lam15) * data.H + lam21 * v.hess_delta
+        mu = np.zeros(y.size) if mu is None else mu
+        residuals = _residuals(data, b15, b21, y, lam15, lam21, mu, v.J, v.J_delta, v.grad_J, v.grad_delta)
+        return v.J, v.J_delta, residuals, v.grad_J, v.grad_delta, 0.5 * (W + W.T)
+
+    return evaluate
+
+
+def compiled_evaluator(function, b15: float, b21: float):
+    """The same from a bound :class:`~.conefunction.ConeFunction` (one compiled call per iterate)."""
+
+    def evaluate(y, lam15=0.0, lam21=0.0, mu=None):
+        J, J_delta, dual, violation, comp, grad_J, grad_delta, W = function(y, lam15, lam21, mu)
+        return J, J_delta, _assemble(J, J_delta, dual, violation, comp, b15, b21, lam15, lam21), grad_J, grad_delta, W
+
+    return evaluate
+
+
+def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, evaluate=None,
+          max_iterations: int = MAX_ITERATIONS, daqp_settings: dict | None = None) -> ConeSolution:
     """The cone program (module docstring) by a sequential QP from ``y0``, with its certificate.
 
     Parameters
@@ -262,8 +309,12 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, max_iterati
         Right-hand sides of (15) and (21) in the paper's form (``J <= b15``, ``J^Delta <= b21``).
     y0 : numpy.ndarray
         Start (the screening's QP point, or 0).
+    evaluate : callable, optional
+        ``evaluate(y, l15, l21, mu) -> (J, J^Delta, residuals, grad J, grad J^Delta, W)`` on
+        ``data``: :func:`compiled_evaluator` of the compiled function bound to the pass, or
+        :func:`numpy_evaluator` (the default).
     max_iterations : int, optional
-        Sequential-QP iterations at most.
+        Sequential-QP iterations (QP subproblems) at most.
     daqp_settings : dict, optional
         DAQP's settings of the subproblems (``primal_tol`` 1e-9 by default, as the package runs it).
 
@@ -271,10 +322,17 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, max_iterati
     -------
     ConeSolution
         ``certified`` says whether the answer may be used.
+
+    Notes
+    -----
+    The iteration stops at the first iterate whose KKT residuals, with the multipliers of the
+    subproblem that led to it, are within :data:`KKT_TOL`: the certificate is checked at
+    every iterate, not after a separate convergence test.
     """
     import daqp
 
     settings = {"primal_tol": BOX_TOL, **(daqp_settings or {})}
+    evaluate = numpy_evaluator(data, b15, b21) if evaluate is None else evaluate
     n = y0.size
     y = np.array(y0, dtype=float)
     lam15 = lam21 = 0.0
@@ -283,32 +341,31 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, max_iterati
     lower[n:] = -_BIG
     sense = np.zeros(n + 2, dtype=np.int32)
     A = np.empty((2, n))
-    iterations, converged = 0, False
-    fn = ConeFunctions(data)
-    for iterations in range(1, max_iterations + 1):  # noqa: B007 (the count is reported)
-        v = fn(y, hessian=True)
-        if not np.all(np.isfinite(v.hess_delta)):
+    residuals = {"primal": np.inf, "dual": np.inf, "complementarity": np.inf, "sign": np.inf}
+    certified, iterations = False, 0
+    while True:
+        J, J_delta, checked, grad_J, grad_delta, W = evaluate(y, lam15, lam21, mu)
+        if iterations:  # y0 violates a cone: only the iterates can be certified
+            residuals = checked
+            if max(residuals.values()) <= KKT_TOL:
+                certified = True
+                break
+        if iterations >= max_iterations or not np.all(np.isfinite(W)):
             break
-        W = (1.0 + lam15) * data.H + lam21 * v.hess_delta
-        A[0], A[1] = v.grad_J, v.grad_delta
-        upper[:n], lower[:n] = data.upper - y, data.lower - y
-        upper[n], upper[n + 1] = b15 - v.J, b21 - v.J_delta
-        p, _, exitflag, info = daqp.solve(0.5 * (W + W.T), v.grad_J, A, upper, lower, sense, **settings)
+        A[0], A[1] = grad_J, grad_delta
+        np.subtract(data.upper, y, out=upper[:n])
+        np.subtract(data.lower, y, out=lower[:n])
+        upper[n], upper[n + 1] = b15 - J, b21 - J_delta
+        p, _, exitflag, info = daqp.solve(W, grad_J, A, upper, lower, sense, **settings)
+        iterations += 1
         if exitflag <= 0:
             break
-        lam = np.asarray(info["lam"], dtype=float)
-        mu, lam15, lam21 = lam[:n], max(float(lam[n]), 0.0), max(float(lam[n + 1]), 0.0)
-        y = y + np.asarray(p, dtype=float)
-        if float(np.max(np.abs(p))) <= STEP_TOL * (1.0 + float(np.max(np.abs(y)))):
-            converged = True
-            break
-    # The box multipliers at the final point: DAQP's of the last subproblem (its step is ~0).
-    residuals = kkt_residuals(data, b15, b21, y, lam15, lam21, mu, functions=fn)
-    certified = converged and all(value <= KKT_TOL for value in residuals.values())
-    final = fn(y)
-    return ConeSolution(y=y, value=final.J, J_delta=final.J_delta, lam15=lam15, lam21=lam21, mu=mu,
-                        iterations=iterations, certified=certified, residuals=residuals)
+        lam = info["lam"]
+        mu, lam15, lam21 = np.array(lam[:n]), max(float(lam[n]), 0.0), max(float(lam[n + 1]), 0.0)
+        y = y + np.asarray(p)
+    return ConeSolution(y=y, value=J, J_delta=J_delta, lam15=lam15, lam21=lam21, mu=mu, iterations=iterations,
+                        certified=certified, residuals=residuals)
 
 
 __all__ = ["BOX_TOL", "KKT_TOL", "MAX_ITERATIONS", "ConeData", "ConeFunctions", "ConeSolution", "ConeValues", "holds",
-           "kkt_residuals", "solve", "values"]
+           "compiled_evaluator", "kkt_residuals", "numpy_evaluator", "solve", "values"]

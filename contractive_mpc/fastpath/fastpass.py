@@ -3,9 +3,8 @@
 A pass of problems (14), (17) and (22) around one linearization, on the condensed inputs
 ``y = du`` (:mod:`.passdata`):
 
-1. one call of the compiled pass function (rollout, Jacobians, the QP over the input moves,
-   the tube of (20), ``J0``, ``J0^Delta``), the terminal weight looked up at the rollout's
-   terminal state (Sec. 5.1; a second call only when the guess of the last pass was another);
+1. one call of the compiled pass function on the pass's linearization (the QP over the input
+   moves, the tube of (20), ``J0``, ``J0^Delta``; :mod:`.passdata`);
 2. DAQP on the box QP ``min 1/2 y'Hy + f'y, lower <= y <= upper`` (the problem without its
    cones: the QP-first screening of ``backends/screening.py``, exact by the same argument);
 3. numpy checks of (15) and (21) at the QP point in their cone form, to ``SCREEN_RTOL``;
@@ -25,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import conesolve
+from .conefunction import ConeFunction
 from .passdata import PassData, PassFunction
 
 #: DAQP's infinity.
@@ -82,9 +82,6 @@ class FastPass:
         Factors of the weights of (12).
     u_lower, u_upper : numpy.ndarray
         The input box U.
-    terminal_weight : callable
-        ``terminal_weight(x_N) -> (P, L_P)``: the terminal weight at a predicted terminal
-        state (``cost.TerminalWeights``).
     cones : sequence of str
         The cone constraints of the problem class, from :data:`CONE_LABELS`.
     remainder_M : numpy.ndarray, optional
@@ -101,7 +98,7 @@ class FastPass:
         Iterations of the cone solve at most (:data:`.conesolve.MAX_ITERATIONS`).
     """
 
-    def __init__(self, model, horizon: int, L_Q, L_R, u_lower, u_upper, terminal_weight: Callable, *,
+    def __init__(self, model, horizon: int, L_Q, L_R, u_lower, u_upper, *,
                  cones=(), remainder_M=None, wind_bound: float = 0.0, compiled="auto", screen_rtol: float = 1e-9,
                  daqp_settings: dict | None = None, cone_iterations: int = conesolve.MAX_ITERATIONS):
         unknown = [c for c in cones if c not in CONE_LABELS]
@@ -113,36 +110,18 @@ class FastPass:
         self.cones = tuple(cones)
         self.function = PassFunction(model, horizon, L_Q, L_R, u_lower, u_upper, remainder_M=remainder_M,
                                      wind_bound=wind_bound, compiled=compiled)
-        self.terminal_weight = terminal_weight
+        self.evaluate = ConeFunction(self.horizon, model.nx, model.nu, model.nd, compiled) if cones else None
         self.screen_rtol = float(screen_rtol)
         self.daqp_settings = {"primal_tol": conesolve.BOX_TOL, **(daqp_settings or {})}
         self.cone_iterations = int(cone_iterations)
-        self._L_P = None
         n = self.horizon * self.nu
         self._no_rows = np.zeros((0, n))
         self._sense = np.zeros(n, dtype=np.int32)
 
     # ------------------------------------------------------------------ data
-    def linearize(self, x, u, d, x_ref, u_ref) -> tuple[PassData, np.ndarray, np.ndarray]:
-        """The pass's data along the rollout from ``x`` under ``u``, and the terminal weight ``(P, L_P)`` it used.
-
-        The terminal weight depends on the rollout's terminal state (Sec. 5.1: at the
-        equilibrium nearest it); the last pass's is the guess, and a second call is made only
-        when the lookup gives another.
-        """
-        L_P = self._L_P
-        if L_P is None:
-            L_P = self.terminal_weight(x_ref[-1])[1]
-        data = self.function(x, u, d, x_ref, u_ref, L_P)
-        P, L_P_new = self.terminal_weight(data.x[-1])
-        if L_P_new is not L_P:
-            data = self.function(x, u, d, x_ref, u_ref, L_P_new)
-        self._L_P = L_P_new
-        return data, P, L_P_new
-
-    def reset(self) -> None:
-        """Forget the last terminal weight (the guess of the next pass)."""
-        self._L_P = None
+    def data(self, lin, x_ref, u_ref, L_P) -> PassData:
+        """The pass's data around a linearization (a rollout) with the terminal weight's factor ``L_P``."""
+        return self.function(lin, x_ref, u_ref, L_P)
 
     def cone_data(self, data: PassData) -> conesolve.ConeData:
         """The cone program of a pass's data (:class:`.conesolve.ConeData`)."""
@@ -157,7 +136,7 @@ class FastPass:
         Parameters
         ----------
         data : PassData
-            From :meth:`linearize`.
+            From :meth:`data`.
         b15, b21 : float, optional
             Right-hand sides of (15) and (21) (``J <= b15``, ``J^Delta <= b21``); needed for the
             cones the problem class has.
@@ -178,22 +157,23 @@ class FastPass:
         y = np.asarray(y, dtype=float)
         mu = np.asarray(info["lam"], dtype=float)
         iterations = int(info["iterations"])
-        has15, has21 = "(15)" in self.cones, "(21)" in self.cones
-        cone = self.cone_data(data)
-        if has15 or has21:
-            ok15, ok21 = conesolve.holds(cone, y, b15 if has15 else np.inf, b21 if has21 else None,
-                                         self.screen_rtol)
-        else:
-            ok15 = ok21 = True
-        if ok15 and ok21:
-            v = conesolve.values(cone, y) if has21 else None
+        if not self.cones:
             r = data.M @ y + data.m
-            return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", float(r @ r),
-                                v.J_delta if has21 else float("nan"), mu=mu, iterations=iterations)
+            return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", float(r @ r), float("nan"), mu=mu,
+                                iterations=iterations)
+        has15, has21 = "(15)" in self.cones, "(21)" in self.cones
+        function = self.evaluate
+        function.bind(data.flat)
+        J, J_delta = function(y)[:2]
+        rtol = 1.0 + self.screen_rtol
+        # (15), (21) in their cone form |r| <= sqrt(b), as the screening checks them (backends/screening.py).
+        if (not has15 or np.sqrt(J) <= np.sqrt(b15) * rtol) and (not has21 or np.sqrt(J_delta) <= np.sqrt(b21) * rtol):
+            return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", J,
+                                J_delta if has21 else float("nan"), mu=mu, iterations=iterations)
         # Only the cones the class has: a missing one gets a bound no point reaches.
-        big15 = b15 if has15 else _BIG
-        big21 = b21 if has21 else _BIG
-        sol = conesolve.solve(cone, big15, big21, y, max_iterations=self.cone_iterations,
+        b15, b21 = (b15 if has15 else _BIG), (b21 if has21 else _BIG)
+        evaluate = conesolve.compiled_evaluator(function, b15, b21)
+        sol = conesolve.solve(self.cone_data(data), b15, b21, y, evaluate=evaluate, max_iterations=self.cone_iterations,
                               daqp_settings=self.daqp_settings)
         if sol.certified:
             return PassSolution("optimal", sol.y.reshape(self.horizon, self.nu), "sqp", sol.value,

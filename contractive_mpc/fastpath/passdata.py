@@ -6,22 +6,24 @@ A pass of the package's controllers linearizes along a rollout, sets a dozen cvx
 Parameters, lets cvxpy's tensors re-form the data of a 120-variable program, condenses it
 back to the 12 input moves (N = 3) and solves that; around the solve of microseconds this
 is about a millisecond of Python (docs/design.md, "Where a step of the iterated controller
-goes"). The arithmetic of a pass is a few thousand multiply-adds. Here it is one CasADi
-function of the model's own expression, generated once per horizon, compiled with the
-package's code generator (:mod:`contractive_mpc.codegen`, docs/design.md, decision 13: the
-same private cache, the same probe against the virtual machine) and called through a
-``FunctionBuffer`` that reads and writes numpy arrays in place.
+goes"). The arithmetic of a pass is a few thousand multiply-adds. Here, after the rollout
+Jacobians (:meth:`DiscreteModel.rollout_jacobians`, the compiled function of decision 13,
+unchanged: the linearization is the same bits), the rest of a pass is one CasADi function,
+generated once per horizon, compiled with the package's code generator
+(:mod:`contractive_mpc.codegen`: the same private cache, the same probe against the virtual
+machine, :mod:`.compiled`) and called through a ``FunctionBuffer`` that reads and writes
+numpy arrays in place. (The rollout is not inside it because a pass's linearization is
+formed before its references are known, ``ConvexController.linearize(x, u, d)``; measured,
+the two calls cost what the one did, within a few microseconds.)
 
 What it computes
 ----------------
-Inputs: the state ``x_k``, the pass's input sequence ``u`` (the linearization inputs), the
-disturbance estimate ``d``, the references ``x_ref, u_ref``, the weight factors
-``L_Q, L_R, L_P`` (``L'L`` = Q, R, P of (12)), the input box U, the wind bound of (19) and
-the blocks of the remainder bound of (20). Outputs, with ``y`` the input moves ``du``
-stacked stage by stage (``y[i nu + j] = du[i, j]``):
+Inputs: the linearization (the rollout ``x^r`` from ``x_k`` under ``u`` and its Jacobians
+``A, B_u, B_d`` (11), the disturbance estimate ``d``), the references ``x_ref, u_ref``, the
+weight factors ``L_Q, L_R, L_P`` (``L'L`` = Q, R, P of (12)), the input box U, the wind bound
+of (19) and the blocks of the remainder bound of (20). Outputs, with ``y`` the input moves
+``du`` stacked stage by stage (``y[i nu + j] = du[i, j]``):
 
-* the rollout ``x^r`` from ``x_k`` under ``u`` and its Jacobians ``A, B_u, B_d`` (11): the
-  same function :meth:`DiscreteModel.rollout_jacobians` evaluates, so the same bits;
 * the condensed prediction ``dx = S y`` of the LTV model (9) along that rollout (``dx_0 = 0``;
   the affine residual is zero along a rollout), ``S`` of shape ((N + 1) nx, N nu);
 * the cost (12) as one residual ``r = M y + m`` in the order of cvxpy's ``cost_residual``
@@ -42,8 +44,6 @@ both maneuvers.
 
 from __future__ import annotations
 
-import os
-import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -51,22 +51,18 @@ import numpy as np
 
 from ..discretization import DiscreteModel
 from ..errors import InvalidInputError
-
-#: How the pass function is evaluated, as for :class:`DiscreteModel`: compiled C when cached (else
-#: compiled in the background meanwhile, "auto"), compiled and waited for (True), the VM (False).
-COMPILED_MODES = ("auto", True, False)
+from ..linearization import Linearization
+from .compiled import CompiledFunction
 
 
 @dataclass
 class PassData:
-    """The outputs of one evaluation (arrays owned by the caller; see the module docstring).
+    """The outputs of one evaluation (views of one new vector; see the module docstring).
 
     Attributes
     ----------
-    x : numpy.ndarray, shape (N + 1, nx)
-        The rollout ``x^r`` (``x[0] = x_k``).
-    A, B_u, B_d : numpy.ndarray, shapes (N, nx, nx), (N, nx, nu), (N, nx, nd)
-        Its Jacobians (11).
+    lin : Linearization
+        The linearization the pass was evaluated at.
     S : numpy.ndarray, shape ((N + 1) nx, N nu)
         ``dx = S y`` (rows stage by stage).
     M : numpy.ndarray, shape (N nx + N nu + nx, N nu)
@@ -84,14 +80,12 @@ class PassData:
         ``|L_Q w_i|`` (i < N), ``|L_P w_N|``.
     J0, J0_delta : float
         Cost (12) and worst-case cost (21) at ``y = 0``.
-    u, d : numpy.ndarray
-        The inputs and disturbances the pass was evaluated at (references, not copies).
+    flat : numpy.ndarray
+        Every output in one vector (the fields above are views of it), in the order of
+        :func:`output_shapes`: the argument of the cone function (:mod:`.conefunction`).
     """
 
-    x: np.ndarray
-    A: np.ndarray
-    B_u: np.ndarray
-    B_d: np.ndarray
+    lin: Linearization
     S: np.ndarray
     M: np.ndarray
     m: np.ndarray
@@ -103,8 +97,7 @@ class PassData:
     weights: np.ndarray
     J0: float
     J0_delta: float
-    u: np.ndarray
-    d: np.ndarray
+    flat: np.ndarray
 
 
 def remainder_blocks(M: np.ndarray, nx: int, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -123,46 +116,48 @@ def remainder_blocks(M: np.ndarray, nx: int, nd: int) -> tuple[np.ndarray, np.nd
 
 
 #: The per-call arguments of the pass function, in order, and the controller's constants (set once).
-ARGUMENTS = ("x0", "u", "d", "x_ref", "u_ref", "L_P")
+ARGUMENTS = ("x", "A", "B_u", "B_d", "u", "d", "x_ref", "u_ref", "L_P")
 CONSTANTS = ("L_Q", "L_R", "u_lower", "u_upper", "wind_bound", "half_xx", "half_cross", "half_dd")
 
 
 def _argument_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...]]:
     """numpy shape of each argument and constant, by name."""
-    return {"x0": (nx,), "u": (N, nu), "d": (N, nd), "x_ref": (N + 1, nx), "u_ref": (N, nu), "L_P": (nx, nx),
+    return {"x": (N + 1, nx), "A": (N, nx, nx), "B_u": (N, nx, nu), "B_d": (N, nx, nd), "u": (N, nu), "d": (N, nd),
+            "x_ref": (N + 1, nx), "u_ref": (N, nu), "L_P": (nx, nx),
             "L_Q": (nx, nx), "L_R": (nu, nu), "u_lower": (nu,), "u_upper": (nu,), "wind_bound": (1,),
             "half_xx": (nx * nx, nx), "half_cross": (nx * nx, nd), "half_dd": (nx, nd * nd)}
 
 
-def _output_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...]]:
+def output_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...]]:
     """numpy shape of each output (the fields of :class:`PassData`), by name."""
     n, rows = N * nu, N * nx + N * nu + nx
-    return {"x": (N + 1, nx), "A": (N, nx, nx), "B_u": (N, nx, nu), "B_d": (N, nx, nd), "S": ((N + 1) * nx, n),
+    return {"S": ((N + 1) * nx, n),
             "M": (rows, n), "m": (rows,), "H": (n, n), "f": (n,), "lower": (n,), "upper": (n,),
             "width": (N + 1, nx), "weights": (N + 1,), "J0": (1,), "J0_delta": (1,)}
 
 
-def _split(vector: ca.MX, shapes: dict[str, tuple[int, ...]]) -> dict[str, ca.MX]:
+def split_vector(vector: ca.MX, shapes: dict[str, tuple[int, ...]]) -> dict[str, ca.MX]:
     """The named blocks of a flat vector of C-ordered numpy arrays, as CasADi matrices.
 
     CasADi reads a matrix column-major, so the C-ordered numpy array of shape (a, b) is the
-    CasADi (b, a) matrix: each block is the transpose of its numpy array (a vector is itself).
+    CasADi (b, a) matrix: each block is the transpose of its numpy array (a vector is itself;
+    an (N, a, b) array is the (b, N a) matrix of the N transposed blocks side by side).
     """
     out, start = {}, 0
     for name, shape in shapes.items():
         size = int(np.prod(shape))
         block = vector[start:start + size]
-        out[name] = block if len(shape) == 1 else ca.reshape(block, shape[1], shape[0])
+        out[name] = block if len(shape) == 1 else ca.reshape(block, shape[-1], size // shape[-1])
         start += size
     return out
 
 
-def build_pass_function(rollout: ca.Function, N: int, nx: int, nu: int, nd: int) -> ca.Function:
-    """The CasADi function of one pass (module docstring), around the rollout function of ``N`` stages.
+def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
+    """The CasADi function of one pass (module docstring) at horizon ``N``.
 
     ``(p, c) -> out``: ``p`` the per-call arguments (:data:`ARGUMENTS`) and ``c`` the constants
     (:data:`CONSTANTS`), each the C-ordered numpy arrays of :func:`_argument_shapes` one after
-    the other; ``out`` the outputs of :func:`_output_shapes` the same way. One input vector, one
+    the other; ``out`` the outputs of :func:`output_shapes` the same way. One input vector, one
     constant vector and one output vector keep a call to one pointer each (a ``FunctionBuffer``
     pointer costs about 1 us to set from Python, as much as the arithmetic of a small output).
     """
@@ -170,17 +165,16 @@ def build_pass_function(rollout: ca.Function, N: int, nx: int, nu: int, nd: int)
     shapes = _argument_shapes(N, nx, nu, nd)
     p = ca.MX.sym("p", sum(int(np.prod(shapes[k])) for k in ARGUMENTS))
     c = ca.MX.sym("c", sum(int(np.prod(shapes[k])) for k in CONSTANTS))
-    a = {**_split(p, {k: shapes[k] for k in ARGUMENTS}), **_split(c, {k: shapes[k] for k in CONSTANTS})}
-    x0, U, D, Xref, Uref = a["x0"], a["u"], a["d"], a["x_ref"], a["u_ref"]  # U is (nu, N): columns are stages
+    a = {**split_vector(p, {k: shapes[k] for k in ARGUMENTS}), **split_vector(c, {k: shapes[k] for k in CONSTANTS})}
+    X, U, D, Xref, Uref = a["x"], a["u"], a["d"], a["x_ref"], a["u_ref"]  # X is (nx, N + 1): columns are stages
     LQ, LR, LP = a["L_Q"].T, a["L_R"].T, a["L_P"].T
     ulo, uhi, wind = a["u_lower"], a["u_upper"], a["wind_bound"]
     Mxx_t, Mxd_t, Mdd_t = a["half_xx"], a["half_cross"], a["half_dd"]
 
-    Xn, A, Bu, Bd = rollout(x0, U, D)
-    X = ca.horzcat(x0, Xn)
-    A_i = [A[:, i * nx:(i + 1) * nx] for i in range(N)]
-    Bu_i = [Bu[:, i * nu:(i + 1) * nu] for i in range(N)]
-    Bd_i = [Bd[:, i * nd:(i + 1) * nd] for i in range(N)]
+    # An (N, a, b) numpy array is the (b, N a) CasADi matrix of the transposed blocks (split_vector).
+    A_i = [a["A"][:, i * nx:(i + 1) * nx].T for i in range(N)]
+    Bu_i = [a["B_u"][:, i * nx:(i + 1) * nx].T for i in range(N)]
+    Bd_i = [a["B_d"][:, i * nx:(i + 1) * nx].T for i in range(N)]
 
     # dx_{i+1} = A_i dx_i + B_i du_i with dx_0 = 0 (9): S_{i+1} = [A_i S_i, B_i, 0]; S_i is zero
     # beyond its first i blocks of columns.
@@ -220,8 +214,7 @@ def build_pass_function(rollout: ca.Function, N: int, nx: int, nu: int, nd: int)
     J0_delta = (sum((ca.norm_2(stage_m[i]) + cw[i]) ** 2 for i in range(N)) + ca.sumsqr(input_m)
                 + (ca.norm_2(term_m) + cw[N]) ** 2)
 
-    stacked = lambda blocks: ca.horzcat(*[b.T for b in blocks])  # noqa: E731  (N, a, b) numpy <- (b, N a)
-    outputs = [X, stacked(A_i), stacked(Bu_i), stacked(Bd_i), ca.vertcat(*S).T, M.T, m, H, f, lower, upper,
+    outputs = [ca.vertcat(*S).T, M.T, m, H, f, lower, upper,
                ca.horzcat(*w), ca.vertcat(*cw), J0, J0_delta]
     return ca.Function(f"pass_N{N}", [p, c], [ca.densify(ca.vertcat(*[ca.vec(v) for v in outputs]))],
                        ["p", "c"], ["out"])
@@ -245,7 +238,7 @@ class PassFunction:
     wind_bound : float, optional
         ``b`` of (19) (the tube's disturbance radius is ``b + |d|``).
     compiled : {"auto", True, False}, optional
-        As for :class:`DiscreteModel` (:data:`COMPILED_MODES`).
+        As for :class:`DiscreteModel` (:mod:`.compiled`).
 
     Attributes
     ----------
@@ -257,8 +250,6 @@ class PassFunction:
                  wind_bound: float = 0.0, compiled="auto"):
         if not isinstance(model, DiscreteModel):
             raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
-        if not (compiled is True or compiled is False or (isinstance(compiled, str) and compiled == "auto")):
-            raise InvalidInputError(f"compiled: expected 'auto', True or False, got {compiled!r}")
         self.model, self.horizon = model, int(horizon)
         N, nx, nu, nd = self.horizon, model.nx, model.nu, model.nd
         shapes = _argument_shapes(N, nx, nu, nd)
@@ -275,79 +266,27 @@ class PassFunction:
         self._p_size = sum(self._sizes)
         # The outputs as views of one flat array: (name, offset, size, shape).
         self._layout, offset = [], 0
-        for name, shape in _output_shapes(N, nx, nu, nd).items():
+        for name, shape in output_shapes(N, nx, nu, nd).items():
             size = int(np.prod(shape))
             self._layout.append((name, offset, size, shape))
             offset += size
         self._out_size = offset
-        self.vm = build_pass_function(model.rollout_function(N), N, nx, nu, nd)
-        self._fn, self.mode, self._pending = self.vm, "vm", None
-        self._local = threading.local()
-        self._setup(compiled)
+        self.compiled = CompiledFunction(build_pass_function(N, nx, nu, nd), N, compiled, "pass function")
 
-    # ------------------------------------------------------------------ compiled or VM
-    def _setup(self, compiled) -> None:
-        from .. import codegen
-
-        if compiled is False or (compiled == "auto" and codegen.compile_disabled()):
-            return
-        try:
-            fn = codegen.load_cached(self.vm, self.horizon)
-            if fn is None and compiled is True:
-                fn = codegen.compile_function(self.vm, self.horizon)
-            elif fn is None:
-                self._pending = (os.getpid(), codegen.compile_in_background(self.vm, self.horizon))
-                self.mode = "vm, compiling"
-                return
-        except codegen.UnsafeCacheError as exc:
-            if compiled is True:
-                raise
-            codegen.notice("unsafe cache", f"compiled code not loaded, the cache is not private: {exc}")
-            return
-        except codegen.CompileError as exc:
-            if compiled is True:
-                raise
-            codegen.notice(exc.reason, f"pass function not compiled ({exc})")
-            return
-        self._use(fn, "compiled")
-
-    def _use(self, fn: ca.Function, mode: str) -> None:
-        self._fn, self.mode = fn, mode
-        self._local = threading.local()  # buffers belong to one function
-
-    def _poll(self) -> None:
-        """Pick up a finished background compile (in the thread that evaluates)."""
-        from .. import codegen
-
-        pid, future = self._pending
-        if pid != os.getpid():  # a forked child: the compile ran in the parent's worker thread
-            self._pending, self.mode = None, "vm"
-            return
-        if not future.done():
-            return
-        self._pending = None
-        try:
-            future.result()
-            fn = codegen.load_cached(self.vm, self.horizon)
-        except (codegen.CompileError, codegen.UnsafeCacheError) as exc:
-            codegen.notice(getattr(exc, "reason", "unsafe cache"), f"pass function not compiled ({exc})")
-            self.mode = "vm"
-            return
-        if fn is None:
-            self.mode = "vm"
-        else:
-            self._use(fn, "compiled")
+    @property
+    def mode(self) -> str:
+        """``"compiled"``, ``"vm"`` or ``"vm, compiling"``."""
+        return self.compiled.mode
 
     # ------------------------------------------------------------------ evaluation
-    def __call__(self, x, u, d, x_ref, u_ref, L_P) -> PassData:
+    def __call__(self, lin: Linearization, x_ref, u_ref, L_P) -> PassData:
         """Evaluate one pass (module docstring).
 
         Parameters
         ----------
-        x : numpy.ndarray, shape (nx,)
-        u : numpy.ndarray, shape (N, nu)
-            The pass's input sequence (the linearization inputs).
-        d : numpy.ndarray, shape (N, nd)
+        lin : Linearization
+            The rollout and its Jacobians (:meth:`DiscreteModel.rollout_jacobians`); its
+            residual is zero (a rollout), as (9) is condensed here.
         x_ref : numpy.ndarray, shape (N + 1, nx)
         u_ref : numpy.ndarray, shape (N, nu)
         L_P : numpy.ndarray, shape (nx, nx)
@@ -358,27 +297,22 @@ class PassFunction:
         The per-step hot path: the shapes are not checked here (the caller's step validated
         its inputs); every returned array is new.
         """
-        if self._pending is not None:
-            self._poll()
-        local = self._local
-        buf = getattr(local, "buffer", None)
-        if buf is None:
-            buf, run = local.buffer = self._fn.buffer()
-            local.p = np.empty(self._p_size)
-            buf.set_arg(0, memoryview(local.p))  # the buffer keeps raw pointers: both arrays live with it
-            buf.set_arg(1, memoryview(self._constants))
-        else:
-            buf, run = buf
-        p = local.p
-        np.concatenate([np.ravel(x), np.ravel(u), np.ravel(d), np.ravel(x_ref), np.ravel(u_ref), np.ravel(L_P)],
-                       out=p)
+        b, new = self.compiled.buffer()
+        if new:
+            b.arrays["p"] = np.empty(self._p_size)
+            b.buf.set_arg(0, memoryview(b.arrays["p"]))
+            b.buf.set_arg(1, memoryview(self._constants))
+        p = b.arrays["p"]
+        np.concatenate([lin.x.ravel(), lin.A.ravel(), lin.B_u.ravel(), lin.B_d.ravel(), lin.u.ravel(), lin.d.ravel(),
+                        np.ravel(x_ref), np.ravel(u_ref), np.ravel(L_P)], out=p)
         out = np.empty(self._out_size)
-        buf.set_res(0, memoryview(out))
-        run()
+        b.buf.set_res(0, memoryview(out))
+        b.run()
         v = {name: out[o:o + k].reshape(shape) for name, o, k, shape in self._layout}
-        return PassData(J0=float(v.pop("J0")[0]), J0_delta=float(v.pop("J0_delta")[0]), u=u, d=d, **v)
+        return PassData(lin=lin, J0=float(v.pop("J0")[0]), J0_delta=float(v.pop("J0_delta")[0]), flat=out, **v)
 
 
 __all__ = [
-    "ARGUMENTS", "COMPILED_MODES", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "remainder_blocks",
+    "ARGUMENTS", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "output_shapes", "remainder_blocks",
+    "split_vector",
 ]

@@ -1,0 +1,124 @@
+"""The functions of the cone program of a pass and their derivatives, in one compiled CasADi call.
+
+The sequential QP of :mod:`.conesolve` needs, at every iterate ``y`` with multipliers
+``l15, l21``: ``J``, ``J^Delta`` (21), their gradients and the Hessian of the Lagrangian
+``W = (1 + l15) H + l21 hess J^Delta`` (the formulas are in :mod:`.conesolve`). Formed in
+numpy that is a dozen small array operations, 30-60 us a call on the 2-core machine of
+``benchmarks/README.md``; here it is one call of a CasADi function of the pass's output
+vector (:attr:`PassData.flat`) and ``z = (y, l15, l21)``, compiled like the pass function
+(:mod:`.compiled`). ``tests/test_fastpath.py`` checks it against the numpy forms.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .compiled import CompiledFunction
+from .passdata import output_shapes, split_vector
+
+
+def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
+    """``(data, z) -> out``: the cone program's functions, derivatives and KKT residuals at one primal-dual point.
+
+    ``data`` is the pass function's output vector, ``z = (y, l15, l21, mu)`` (``mu`` the box's
+    multipliers, positive at an upper bound). ``out`` stacks ``J``, ``J^Delta``, the
+    stationarity residual ``max |grad J (1 + l15) + l21 grad J^Delta + mu| / max(1, max |grad J|)``,
+    the box's violation ``max(lower - y, y - upper, 0)``, the box's complementarity
+    ``max |mu_j| s_j`` (``s_j`` the slack of the side ``mu_j`` belongs to), then ``grad J``,
+    ``grad J^Delta`` and ``W`` (n x n, symmetric). The stage-0 block has no tube weight
+    (``w_0 = 0``) and is left out; a block whose residual vanishes gives NaN derivatives
+    (``J^Delta`` is not differentiable there; the certificate then fails).
+    """
+    n = N * nu
+    shapes = output_shapes(N, nx, nu, nd)
+    data = ca.MX.sym("data", sum(int(np.prod(v)) for v in shapes.values()))
+    z = ca.MX.sym("z", 2 * n + 2)
+    a = split_vector(data, shapes)
+    M, m, H, f, c = a["M"].T, a["m"], a["H"], a["f"], a["weights"]
+    lower, upper = a["lower"], a["upper"]
+    y, lam15, lam21, mu = z[:n], z[n], z[n + 1], z[n + 2:]
+    r = ca.mtimes(M, y) + m
+    J = ca.sumsqr(r)
+    grad_J = ca.mtimes(H, y) + f
+    rows = M.shape[0]
+    blocks = [(slice(i * nx, (i + 1) * nx), i) for i in range(1, N)] + [(slice(rows - nx, rows), N)]
+    J_delta = J + ca.sumsqr(c)
+    grad_delta = grad_J
+    hess = H
+    for rows_i, i in blocks:
+        Mi, ri = M[rows_i, :], r[rows_i]
+        ni = ca.norm_2(ri)
+        t = ca.mtimes(Mi.T, ri) / ni
+        J_delta = J_delta + 2 * c[i] * ni
+        grad_delta = grad_delta + 2 * c[i] * t
+        hess = hess + (2 * c[i] / ni) * (ca.mtimes(Mi.T, Mi) - ca.mtimes(t, t.T))
+    W = (1 + lam15) * H + lam21 * hess
+    W = 0.5 * (W + W.T)  # symmetric to the last bit (DAQP factors it as it is)
+    stationarity = grad_J * (1 + lam15) + lam21 * grad_delta + mu
+    dual = ca.mmax(ca.fabs(stationarity)) / ca.fmax(1, ca.mmax(ca.fabs(grad_J)))
+    violation = ca.fmax(0, ca.fmax(ca.mmax(lower - y), ca.mmax(y - upper)))
+    slack = ca.if_else(mu > 0, upper - y, y - lower)
+    complementarity = ca.mmax(ca.fabs(mu) * ca.fabs(slack))
+    out = ca.vertcat(J, J_delta, dual, violation, complementarity, grad_J, grad_delta, ca.vec(W))
+    return ca.Function(f"cone_N{N}", [data, z], [ca.densify(out)], ["data", "z"], ["out"])
+
+
+class ConeFunction:
+    """:func:`build_cone_function`, compiled, bound to one pass's data at a time.
+
+    Parameters
+    ----------
+    N, nx, nu, nd : int
+        Horizon and sizes of the model.
+    compiled : {"auto", True, False}
+        As for :class:`DiscreteModel` (:mod:`.compiled`).
+
+    Notes
+    -----
+    :meth:`bind` sets the data; every call then writes into one output vector owned by the
+    buffer, and returns views of it, valid until the next call.
+    """
+
+    def __init__(self, N: int, nx: int, nu: int, nd: int, compiled="auto"):
+        self.n = N * nu
+        self.compiled = CompiledFunction(build_cone_function(N, nx, nu, nd), N, compiled, "cone function")
+        self._data = None
+
+    @property
+    def mode(self) -> str:
+        return self.compiled.mode
+
+    def bind(self, flat: np.ndarray) -> None:
+        """Evaluate at the pass whose output vector is ``flat`` (kept alive here)."""
+        self._data = flat
+
+    def __call__(self, y: np.ndarray, lam15: float = 0.0, lam21: float = 0.0, mu: np.ndarray | None = None):
+        """``(J, J_delta, dual, violation, complementarity, grad_J, grad_delta, W)`` at ``(y, l15, l21, mu)``.
+
+        The vectors are views, valid until the next call; ``mu`` 0 when omitted.
+        """
+        b, new = self.compiled.buffer()
+        n = self.n
+        if new:
+            b.arrays["z"], b.arrays["out"] = np.zeros(2 * n + 2), np.empty(5 + 2 * n + n * n)
+            b.buf.set_arg(1, memoryview(b.arrays["z"]))
+            b.buf.set_res(0, memoryview(b.arrays["out"]))
+            out = b.arrays["out"]
+            b.arrays["views"] = (out[5:5 + n], out[5 + n:5 + 2 * n], out[5 + 2 * n:].reshape(n, n))
+        if b.arrays.get("data") is not self._data:
+            b.arrays["data"] = self._data
+            b.buf.set_arg(0, memoryview(self._data))
+        z = b.arrays["z"]
+        z[:n] = y
+        z[n], z[n + 1] = lam15, lam21
+        if mu is None:
+            z[n + 2:] = 0.0
+        else:
+            z[n + 2:] = mu
+        b.run()
+        J, J_delta, dual, violation, comp = b.arrays["out"][:5].tolist()
+        return (J, J_delta, dual, violation, comp, *b.arrays["views"])
+
+
+__all__ = ["ConeFunction", "build_cone_function"]

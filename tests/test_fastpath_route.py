@@ -1,0 +1,115 @@
+"""The fast route behind ``solve_pass`` (contractive_mpc/algorithms/fast.py) against the cvxpy path it replaces.
+
+Closed loops of every algorithm with the fast route and with ``CONTRACTIVE_MPC_FAST=0`` (the cvxpy path):
+the same steps to the cone solver's tolerance, the same RMS error to 1e-6 m; after a step the cvxpy
+objects (Variables, dual values of every group) hold what the cvxpy path leaves there; and the route is
+taken exactly when the docs say (the package's classes, no constraint of yours, the default solvers).
+"""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from conftest import make_controller
+
+import contractive_mpc as cm
+from contractive_mpc.algorithms.fast import FAST_ENV, ineligibility
+from contractive_mpc.simulation import simulate
+
+STEPS = 40
+
+
+def build(name, model, scenario, monkeypatch, fast: bool, **kwargs):
+    monkeypatch.setenv(FAST_ENV, "1" if fast else "0")
+    return make_controller(name, model, scenario, **kwargs)
+
+
+def rms(res):
+    return res.summary()["rms_position_error"]
+
+
+@pytest.mark.parametrize("name", ["plain", "contractive", "tube", "iterated"])
+def test_closed_loop_equals_the_cvxpy_path(name, model, climb, monkeypatch):
+    runs = {}
+    for fast in (True, False):
+        ctrl = build(name, model, climb, monkeypatch, fast)
+        runs[fast] = (simulate(ctrl, climb, n_steps=STEPS, raise_errors=True), ctrl)
+        assert (ctrl.fast_route() is not None) == fast
+    (a, _), (b, _) = runs[True], runs[False]
+    assert abs(rms(a) - rms(b)) <= 1e-6
+    np.testing.assert_allclose(a.x, b.x, atol=1e-4)
+    np.testing.assert_allclose(a.u, b.u, atol=1e-2)  # rad/s, of 400-700: Clarabel's 1e-7 through the loop
+    assert list(a.solve_path) == list(b.solve_path)
+
+
+def test_spiral_closed_loop_equals_the_cvxpy_path(model, spiral, monkeypatch):
+    runs = [simulate(build("iterated", model, spiral, monkeypatch, fast), spiral, n_steps=STEPS, raise_errors=True)
+            for fast in (True, False)]
+    assert abs(rms(runs[0]) - rms(runs[1])) <= 1e-6
+    np.testing.assert_allclose(runs[0].x, runs[1].x, atol=1e-4)
+
+
+def _step_at(ctrl, climb, k=12):
+    """Solve the instant of step k of Sec. 5.1 from the reference state (a fresh controller, its first solve)."""
+    t = np.arange(ctrl.horizon + 1) * climb.Ts + k * climb.Ts
+    x_ref, u_ref = climb.reference(t)
+    x = x_ref[0] + np.array([0.05, -0.05, -0.1] + [0.0] * 9)
+    return ctrl.solve(x, x_ref, u_ref[:-1], np.zeros((ctrl.horizon, 3)))
+
+
+@pytest.mark.parametrize("name", ["plain", "contractive", "tube", "iterated"])
+def test_cvxpy_objects_hold_what_the_cvxpy_path_leaves(name, model, climb, monkeypatch):
+    results, values = {}, {}
+    for fast in (True, False):
+        ctrl = build(name, model, climb, monkeypatch, fast)
+        res = _step_at(ctrl, climb)
+        results[fast] = res
+        values[fast] = {
+            "du": ctrl.du.value.copy(), "dx": ctrl.dx.value.copy(),
+            "duals": {label: np.array(ctrl.dual(label), dtype=float) for label in ctrl.constraints},
+            "parameters": {p.name(): np.copy(p.value) for p in ctrl.problem.parameters()},
+            "active": ctrl.active_constraints(),
+        }
+    fast, slow = results[True], results[False]
+    assert all(p in ("qp", "sqp") for p in fast.iteration_paths)
+    np.testing.assert_allclose(fast.u, slow.u, atol=1e-3)
+    assert fast.J == pytest.approx(slow.J, rel=1e-6)
+    assert fast.active == slow.active
+    if fast.tube_lower is not None:
+        np.testing.assert_allclose(fast.tube_lower, slow.tube_lower, atol=1e-5)  # u* to the cone solver's 1e-7
+    for key in ("du", "dx"):
+        np.testing.assert_allclose(values[True][key], values[False][key], atol=1e-3)
+    # On the QP path the multipliers are DAQP's on both routes; where a cone binds, Clarabel's interior point
+    # gives them to a few digits less than its primal (measured: 8e-5 relative on the LTV model's).
+    tol = 1e-7 if fast.path == "qp" else 1e-3
+    for label, dual in values[False]["duals"].items():
+        scale = 1.0 + np.abs(dual).max()
+        np.testing.assert_allclose(values[True]["duals"][label], dual, atol=tol * scale, err_msg=label)
+    for pname, value in values[False]["parameters"].items():
+        np.testing.assert_allclose(values[True]["parameters"][pname], value, rtol=1e-12, atol=1e-12, err_msg=pname)
+    assert values[True]["active"] == values[False]["active"]
+
+
+def test_the_route_is_taken_exactly_when_documented(model, climb, monkeypatch):
+    monkeypatch.setenv(FAST_ENV, "1")
+    assert ineligibility(make_controller("iterated", model, climb)) is None
+    assert ineligibility(make_controller("iterated", model, climb, solver="CLARABEL", qp_solver="DAQP")) is None
+    assert ineligibility(make_controller("plain", model, climb, solver="DAQP")) is None
+    assert "solver" in ineligibility(make_controller("iterated", model, climb, qp_solver=None))
+    assert "solver" in ineligibility(make_controller("plain", model, climb, solver="PIQP"))
+    assert "options" in ineligibility(make_controller("tube", model, climb, solver_options={"tol_feas": 1e-8}))
+    assert "backend" in ineligibility(make_controller("plain", model, climb, backend="cvxpy"))
+
+    class Mine(cm.TubeRobustNMPC):
+        pass
+
+    assert "not one of the package's" in ineligibility(Mine(model, climb.Q, climb.R, wind_bound=1.0))
+    ctrl = make_controller("iterated", model, climb)
+    ctrl.add_constraint("roll", lambda p: cp.abs(p.x[1:, 6]) <= 0.1)
+    assert "add_constraint" in ineligibility(ctrl)
+    res = _step_at(ctrl, climb)  # the cvxpy path solves it, with the user's group
+    assert ctrl.fast_route() is None and res.status == "optimal"
+    assert all(p in ("qp", "socp") for p in res.iteration_paths)
+    monkeypatch.setenv(FAST_ENV, "0")
+    assert FAST_ENV in ineligibility(make_controller("plain", model, climb))
