@@ -1,8 +1,9 @@
-"""Issue 12's speed targets in one run: the four algorithms against the package's CasADi + IPOPT baseline.
+"""Issue 19's speed targets (and issue 12's tables) in one run: the algorithms against the package's IPOPT baseline.
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_speed.py              # every table, about 3 min on 2 cores
+    .venv/bin/python benchmarks/bench_speed.py              # every table, about 5 min on 2 cores
+    .venv/bin/python benchmarks/bench_speed.py --targets    # table A and the targets only
     .venv/bin/python benchmarks/bench_speed.py --quick      # one round, shorter runs: a smoke test
     .venv/bin/python benchmarks/bench_speed.py --compiled false   # rollout Jacobians on CasADi's VM
 
@@ -12,18 +13,21 @@ for a few seconds, later runs load the cache) and every BLAS library pinned to o
 (``contractive_mpc.threads.pin_blas_threads``):
 
 A. CPU time (``time.process_time``) and wall time of every control step, at N = 3 and N = 10, for the IPOPT
-   baseline (``contractive_mpc/baselines/ipopt.py``) and the four algorithms: full 350-step runs (35 s of
-   flight), the first ``WARMUP`` steps excluded (terminal weights of new headings, first solves), the median
-   per run, the lowest median of ``ROUNDS`` runs taken in turn (round-robin, so that a burst of other load
-   spoils one round of a case, not all of them). The ratio is IPOPT's median over the algorithm's.
+   baseline (``contractive_mpc/baselines/ipopt.py``), the four algorithms as built by default (the fast route
+   of ``algorithms/fast.py`` where it applies), the same with ``CONTRACTIVE_MPC_FAST=0`` (the cvxpy path, the
+   package before issue 19: "today" of the issue's targets) and plain NMPC at N = 15: full 350-step runs (35 s
+   of flight), the first ``WARMUP`` steps excluded (terminal weights of new headings, first solves). Per run
+   the median, the mean and the 90th percentile of the steps; of ``ROUNDS`` runs taken in turn (round-robin,
+   so that a burst of other load spoils one round of a case, not all of them) the run with the lowest mean is
+   kept. The ratio is IPOPT's mean over the algorithm's. Then issue 19's targets, PASS or FAIL, on means.
 B. The per-stage cost of the single-solve algorithms (plain, contractive, tube): the slope of the median CPU
    time per step against N, least squares over ``SLOPE_HORIZONS``.
 C. The 35 s maneuver flown by the iterated controller (controller built and compiled beforehand): the wall
    time of ``simulate``.
 
-The last column of table A counts ``SolveResult.path`` (how a step was solved, e.g. "qp" or "socp") when the
-result carries it, read with ``getattr``: "n/a" before that field exists. The script prints Markdown tables
-with PASS/FAIL next to each target of the issue; it asserts nothing.
+The last column of table A counts the passes' routes (``SolveResult.iteration_paths``: "qp", "sqp" the fast
+route's cone solve, "socp" Clarabel; ``path`` for a single-pass algorithm). The script prints Markdown
+tables with PASS/FAIL next to each target; it asserts nothing.
 """
 
 from __future__ import annotations
@@ -40,13 +44,18 @@ from _report import table, verdict
 
 ALGORITHMS = ("plain", "contractive", "tube", "iterated")
 HORIZONS = (3, 10)  # table A
+# Table A's cases beyond (N, algorithm) by default and IPOPT: the cvxpy path ("today"), plain NMPC at N = 15.
+CVXPY_CASES = ((3, "plain"), (3, "tube"), (3, "iterated"), (10, "iterated"))
+EXTRA_CASES = ((15, "plain"),)
 RUN_STEPS = 350  # 35 s of Sec. 5.1 (touchdown at 35 s)
 WARMUP = 10  # steps excluded at the start of every run
 ROUNDS = 3
 SLOPE_HORIZONS = (10, 20, 30, 50)  # table B
 SLOPE_STEPS = 60
-# Issue 12: minimum speed-up over IPOPT (CPU per step, same N), per-stage cost, maneuver wall time.
-SPEEDUP_TARGETS = {(3, "iterated"): 5.0, (3, "tube"): 8.0, (3, "plain"): 15.0, (10, "iterated"): 5.0}
+# Issue 19: speed-up over IPOPT on means (CPU per step, same N); the stretch target in ms; issue 12's per-stage
+# cost and maneuver wall time (tables B and C).
+SPEEDUP_TARGETS = {(3, "iterated"): 10.0, (10, "iterated"): 10.0}
+STRETCH_MS = 0.5
 PER_STAGE_TARGET_US = 100.0
 MANEUVER_TARGET_S = 0.6
 BIG_COMPILE_GB = 4.0  # cvxpy's first compile of the tube problem at N = 50 peaks at about 1.4 GB
@@ -69,20 +78,39 @@ class Timed:
         res = self.ctrl.solve(x, x_ref, u_ref, d)
         self.wall.append(time.perf_counter() - w)
         self.cpu.append(time.process_time() - c)
-        path = getattr(res, "path", None)
-        self.paths.append(path if path is None or isinstance(path, str) else "+".join(map(str, path)))
+        self.paths.extend(getattr(res, "iteration_paths", ()) or (getattr(res, "path", None),))
         self.passes.append(int(getattr(res, "iterations", 1)))
         return res
 
 
-def make(name: str, model, sc, N: int):
+def make(name: str, model, sc, N: int, fast: bool = True):
+    """A controller as built by default; ``fast=False``: with ``CONTRACTIVE_MPC_FAST=0`` (the cvxpy path)."""
     from contractive_mpc import ALGORITHMS as CLASSES
+    from contractive_mpc.algorithms.fast import FAST_ENV
     from contractive_mpc.baselines.ipopt import IpoptNMPC
 
     if name == "ipopt":
         return IpoptNMPC(model, sc.Q, sc.R, horizon=N)
     kwargs = {"wind_bound": sc.wind_bound} if name in ("tube", "iterated") else {}
-    return CLASSES[name](model, sc.Q, sc.R, horizon=N, **kwargs)
+    saved = os.environ.get(FAST_ENV)
+    os.environ[FAST_ENV] = "1" if fast else "0"
+    try:
+        ctrl = CLASSES[name](model, sc.Q, sc.R, horizon=N, **kwargs)
+        ctrl.fast_route()  # the route is decided now, under this setting
+    finally:
+        if saved is None:
+            os.environ.pop(FAST_ENV)
+        else:
+            os.environ[FAST_ENV] = saved
+    return ctrl
+
+
+def route(timed: Timed) -> str:
+    """How a case's passes are solved: the fast route, the cvxpy path, or IPOPT."""
+    fast_route = getattr(timed.ctrl, "fast_route", None)
+    if fast_route is None:
+        return "CasADi + IPOPT"
+    return "fast route" if fast_route() is not None else "cvxpy path"
 
 
 def run(timed: Timed, sc, n_steps: int) -> dict:
@@ -91,6 +119,8 @@ def run(timed: Timed, sc, n_steps: int) -> dict:
     res = simulate(timed, sc, n_steps=n_steps)
     cpu, wall = np.asarray(timed.cpu[WARMUP:]) * 1e3, np.asarray(timed.wall[WARMUP:]) * 1e3
     return {"cpu": float(np.median(cpu)), "wall": float(np.median(wall)), "passes": float(np.mean(timed.passes)),
+            "cpu_mean": float(np.mean(cpu)), "cpu_p90": float(np.percentile(cpu, 90)),
+            "wall_mean": float(np.mean(wall)), "wall_p90": float(np.percentile(wall, 90)),
             "paths": collections.Counter(timed.paths[WARMUP:]), "steps": len(timed.cpu),
             "bad": int(np.sum(res.status != "optimal")) + int(np.sum(res.fallback)), "error": res.error}
 
@@ -103,29 +133,62 @@ def path_share(counter: collections.Counter) -> str:
 
 
 def section_targets(model, sc, horizons, rounds, steps) -> dict:
-    cases = [(N, name) for N in horizons for name in ("ipopt", *ALGORITHMS)]
-    timed = {case: Timed(make(case[1], model, sc, case[0])) for case in cases}
+    cases = [(N, name, True) for N in horizons for name in ("ipopt", *ALGORITHMS)]
+    cases += [(N, name, False) for N, name in CVXPY_CASES if N in horizons]
+    cases += [(N, name, True) for N, name in EXTRA_CASES]
+    timed = {case: Timed(make(case[1], model, sc, case[0], case[2])) for case in cases}
     best: dict = {}
     for _ in range(rounds):
         for case in cases:
             out = run(timed[case], sc, steps)
-            if case not in best or out["cpu"] < best[case]["cpu"]:
+            if case not in best or out["cpu_mean"] < best[case]["cpu_mean"]:
                 best[case] = out
     rows = []
-    for N, name in cases:
-        b, ipopt = best[N, name], best[N, "ipopt"]
-        ratio = ipopt["cpu"] / b["cpu"]
-        target = SPEEDUP_TARGETS.get((N, name))
+    for N, name, fast in sorted(cases, key=lambda c: (c[0], c[1] != "ipopt", ALGORITHMS.index(c[1]) if c[1] in
+                                                                  ALGORITHMS else -1, not c[2])):
+        b = best[N, name, fast]
+        ipopt = best.get((N, "ipopt", True))
         note = f" ({b['error']})" if b["error"] else ""
-        rows.append([name, N, f"{b['cpu']:.2f}", f"{b['wall']:.2f}", f"{b['wall'] / b['cpu']:.2f}",
-                     f"{b['passes']:.2f}", b["bad"], f"{ratio:.2f}" if name != "ipopt" else "1.00",
-                     f">= {target:g}" if target else "-",
-                     (verdict(ratio >= target) if target else "-") + note, path_share(b["paths"])])
-    table(["algorithm", "N", "CPU median (ms)", "wall median (ms)", "wall / CPU", "passes/step",
-           "non-optimal + fallback", "IPOPT CPU / CPU", "target", "result", "path"], rows,
-          f"A. CPU time per control step against IPOPT, Sec. 5.1, {steps}-step runs, steps {WARMUP}+ "
-          f"(best median of {rounds} rounds)")
+        ratio = f"{ipopt['cpu_mean'] / b['cpu_mean']:.2f}" if ipopt and name != "ipopt" else "-"
+        rows.append([name + note, route(timed[N, name, fast]), N, f"{b['cpu']:.2f}", f"{b['cpu_mean']:.2f}",
+                     f"{b['cpu_p90']:.2f}", f"{b['wall']:.2f}", f"{b['wall_mean']:.2f}", f"{b['wall_p90']:.2f}",
+                     f"{b['passes']:.2f}", b["bad"], ratio, path_share(b["paths"])])
+    table(["algorithm", "route", "N", "CPU median (ms)", "CPU mean (ms)", "CPU p90 (ms)", "wall median (ms)",
+           "wall mean (ms)", "wall p90 (ms)", "passes/step", "non-optimal + fallback", "IPOPT mean / mean",
+           "passes by route"], rows,
+          f"A. CPU and wall time per control step, Sec. 5.1, {steps}-step runs, steps {WARMUP}+ "
+          f"(of {rounds} rounds the run with the lowest mean CPU)")
+    section_issue19(best)
     return best
+
+
+def section_issue19(best: dict) -> None:
+    """Issue 19's targets on means, from table A's runs."""
+    def mean(N, name, fast=True):
+        b = best.get((N, name, fast))
+        return None if b is None else b["cpu_mean"]
+
+    rows = []
+    it3, pl15 = mean(3, "iterated"), mean(15, "plain")
+    if None not in (it3, pl15):
+        rows.append(["iterated N = 3 (defaults) no dearer than plain N = 15", f"{it3:.3f} / {pl15:.3f} ms",
+                     "<= 1", f"{it3 / pl15:.2f}", verdict(it3 <= pl15)])
+    for N in (3, 10):
+        it, ip = mean(N, "iterated"), mean(N, "ipopt")
+        if None not in (it, ip):
+            target = SPEEDUP_TARGETS[N, "iterated"]
+            rows.append([f"iterated N = {N} >= {target:g}x below IPOPT N = {N}", f"{ip:.3f} / {it:.3f} ms",
+                         f">= {target:g}", f"{ip / it:.2f}", verdict(ip / it >= target)])
+    if it3 is not None:
+        rows.append(["stretch: iterated N = 3 <= 0.5 ms a step", f"{it3:.3f} ms", f"<= {STRETCH_MS:g}", "-",
+                     verdict(it3 <= STRETCH_MS)])
+    for name in ("plain", "tube", "iterated"):
+        now, today = mean(3, name), mean(3, name, False)
+        if None not in (now, today):
+            rows.append([f"{name} N = 3 not slower than today (the cvxpy path)", f"{now:.3f} / {today:.3f} ms",
+                         "<= 1", f"{now / today:.2f}", verdict(now <= today)])
+    table(["target (issue 19, CPU means over steps 10+)", "measured", "target", "ratio", "result"], rows,
+          "Issue 19's targets, from table A (one run)")
 
 
 def section_slope(model, sc, horizons, rounds, steps) -> None:
@@ -182,6 +245,7 @@ def main() -> None:
     parser.add_argument("--compiled", choices=("true", "auto", "false"), default="true",
                         help="DiscreteModel(compiled=...) for the rollout Jacobians (default: true, compiled ahead)")
     parser.add_argument("--no-pin", action="store_true", help="leave the BLAS thread counts as they are")
+    parser.add_argument("--targets", action="store_true", help="table A and issue 19's targets only")
     args = parser.parse_args()
 
     from contractive_mpc import DiscreteModel, Quadcopter
@@ -195,7 +259,7 @@ def main() -> None:
     model = DiscreteModel(Quadcopter(), compiled={"true": True, "auto": "auto", "false": False}[args.compiled])
     if args.compiled == "true":
         t = time.perf_counter()
-        modes = model.compile_rollouts(sorted({*HORIZONS, *SLOPE_HORIZONS}))
+        modes = model.compile_rollouts(sorted({*HORIZONS, *SLOPE_HORIZONS, *(N for N, _ in EXTRA_CASES)}))
         print(f"- rollout Jacobians: {modes} (ready in {time.perf_counter() - t:.1f} s)")
     else:
         print(f"- rollout Jacobians: DiscreteModel(compiled={args.compiled!r})")
@@ -206,8 +270,11 @@ def main() -> None:
     sys.stdout.flush()
 
     section_targets(model, sc, HORIZONS, rounds, steps)
-    section_slope(model, sc, SLOPE_HORIZONS, rounds, slope_steps)
-    section_maneuver(model, sc, rounds, steps)
+    if not args.targets:
+        section_slope(model, sc, SLOPE_HORIZONS, rounds, slope_steps)
+        section_maneuver(model, sc, rounds, steps)
+    print(f"- process CPU time {time.process_time():.0f} s of {time.perf_counter() - start:.0f} s wall "
+          "(the rest: other processes on the shared host, and the compiler's child processes)")
     load = ", ".join(f"{v:.2f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
     print(f"\nTotal benchmark time: {time.perf_counter() - start:.0f} s; load average at the end: {load}")
 

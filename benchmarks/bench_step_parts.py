@@ -1,4 +1,4 @@
-"""Where one step of the iterated controller spends its CPU time (issue 12), part by part.
+"""Where one step of the iterated controller spends its CPU time (issues 12 and 19), part by part.
 
 Run from the repository root::
 
@@ -25,29 +25,31 @@ from _report import table
 
 
 def parts():
-    """``(label, class, method name)`` of the wrapped parts, outermost first."""
+    """``(label, owner, attribute name)`` of the wrapped parts, outermost first."""
     from contractive_mpc import IteratedRobustNMPC
-    from contractive_mpc.algorithms import plain, tube
-    from contractive_mpc.algorithms.backends import compiled, condensing, inplace, screening
+    from contractive_mpc.algorithms import base, fast, tube
+    from contractive_mpc.algorithms.backends import screening
+    from contractive_mpc.fastpath import conefunction, conesolve, fastpass, passdata
 
     return [
         ("step (IteratedRobustNMPC.solve)", IteratedRobustNMPC, "solve"),
-        ("pass: solve_linearized", plain.PlainNMPC, "_solve_linearized"),
-        ("  screened solve (QP, checks, cone program)", screening.Screened, "solve"),
-        ("    Clarabel, cone program (read, form, solve)", inplace.ClarabelInPlace, "solve"),
-        ("    DAQP, condensed QP (read, form, condense, solve, recover)", condensing.DaqpCondensed, "solve"),
-        ("      read_parameters", compiled.CompiledProblem, "read_parameters"),
-        ("      form_values", compiled.CompiledProblem, "form_values"),
-        ("      write (solution to the Variables)", compiled.CompiledProblem, "write"),
-        ("  prepare (Parameters of one pass)", plain.PlainNMPC, "_prepare"),
-        ("linearize (rollout Jacobians)", plain.PlainNMPC, "_linearize"),
-        ("bounds J0, J0^Delta", plain.PlainNMPC, "_instant_bounds"),
-        ("result (SolveResult, active sets)", plain.PlainNMPC, "_result"),
-        ("  finish (the applied tube, decision 9)", tube.TubeRobustNMPC, "_finish"),
+        ("check_inputs", base.ConvexController, "check_inputs"),
+        ("linearize (rollout Jacobians)", base.ConvexController, "linearize"),
+        ("bounds_at (J0, J0^Delta)", tube.TubeRobustNMPC, "bounds_at"),
+        ("  fast route: pass data (terminal weight, pass function)", fast.FastRoute, "data"),
+        ("    pass function call", passdata.PassFunction, "__call__"),
+        ("pass: solve_pass", base.ConvexController, "solve_pass"),
+        ("  fast pass: DAQP on the box QP, cone checks, cone solve", fastpass.FastPass, "solve"),
+        ("    cone solve on the condensed inputs (sequential QP)", conesolve, "solve"),
+        ("      cone function call (per iterate)", conefunction.ConeFunction, "__call__"),
+        ("  cvxpy path: screened solve (QP, checks, Clarabel)", screening.Screened, "solve"),
+        ("conclude (result, applied tube, cvxpy objects)", base.ConvexController, "conclude"),
+        ("  write the cvxpy objects (once a step)", fast.FastRoute, "flush"),
+        ("  step_fields (the applied tube, decision 9)", tube.TubeRobustNMPC, "step_fields"),
     ]
 
 
-def measure(N: int, bounds: str, n_steps: int):
+def measure(N: int, bounds: str, n_steps: int, fast: bool = True):
     """CPU seconds and calls per part over one closed loop, and the number of steps."""
     from contractive_mpc import DiscreteModel, IteratedRobustNMPC, Quadcopter
     from contractive_mpc.scenarios import climb_forward_land
@@ -56,7 +58,7 @@ def measure(N: int, bounds: str, n_steps: int):
     cpu, calls = collections.Counter(), collections.Counter()
     wrapped = []
     for label, cls, name in parts():
-        original = cls.__dict__[name]
+        original = cls.__dict__[name] if isinstance(cls, type) else getattr(cls, name)
 
         def counted(*args, _f=original, _label=label, **kwargs):
             start = time.process_time()
@@ -69,6 +71,11 @@ def measure(N: int, bounds: str, n_steps: int):
         setattr(cls, name, counted)
         wrapped.append((cls, name, original))
     try:
+        import os
+
+        from contractive_mpc.algorithms.fast import FAST_ENV
+
+        os.environ[FAST_ENV] = "1" if fast else "0"
         sc = climb_forward_land(0)
         model = DiscreteModel(Quadcopter(), compiled=True)
         ctrl = IteratedRobustNMPC(model, sc.Q, sc.R, horizon=N, wind_bound=sc.wind_bound, bounds=bounds)
@@ -83,9 +90,21 @@ def measure(N: int, bounds: str, n_steps: int):
     return cpu, calls
 
 
+def per_pass(cpu, calls) -> tuple[float, float]:
+    """CPU of one pass without its cone solve (us), and passes per step: linearize, bounds and solve_pass of a pass."""
+    passes = calls["pass: solve_pass"]
+    if not passes:
+        return float("nan"), 0.0
+    linearize = cpu["linearize (rollout Jacobians)"] / max(calls["linearize (rollout Jacobians)"], 1)
+    bounds = cpu["bounds_at (J0, J0^Delta)"] / passes  # the first pass's, and the later passes' (previous_pass)
+    solve = (cpu["pass: solve_pass"] - cpu["    cone solve on the condensed inputs (sequential QP)"]) / passes
+    return (linearize + bounds + solve) * 1e6, passes
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 steps, N = 3 only")
+    parser.add_argument("--cvxpy", action="store_true", help="the cvxpy path (CONTRACTIVE_MPC_FAST=0)")
     args = parser.parse_args()
 
     from contractive_mpc.threads import pin_blas_threads
@@ -96,12 +115,16 @@ def main() -> None:
     n_steps = 100 if args.quick else 350
     for N in (3,) if args.quick else (3, 10):
         for bounds in ("previous_pass", "instant"):
-            cpu, calls = measure(N, bounds, n_steps)
+            cpu, calls = measure(N, bounds, n_steps, fast=not args.cvxpy)
             rows = [[label, f"{cpu[label] / n_steps * 1e3:.3f}", f"{calls[label] / n_steps:.2f}",
                      f"{cpu[label] / calls[label] * 1e6:.0f}" if calls[label] else "-"]
-                    for label, _, _ in parts()]
+                    for label, _, _ in parts() if calls[label]]
+            us, passes = per_pass(cpu, calls)
+            rows.append(["one pass without its cone solve (linearize + bounds + solve_pass - cone solve)",
+                         f"{us * passes / n_steps / 1e3:.3f}", f"{passes / n_steps:.2f}", f"{us:.0f}"])
+            route = "the cvxpy path" if args.cvxpy else "the fast route"
             table(["part", "CPU per step (ms)", "calls per step", "CPU per call (us)"], rows,
-                  f"One iterated step, N = {N}, bounds={bounds!r}, Sec. 5.1, {n_steps} steps")
+                  f"One iterated step on {route}, N = {N}, bounds={bounds!r}, Sec. 5.1, {n_steps} steps")
     print(f"\nTotal benchmark time: {time.perf_counter() - start:.0f} s")
 
 

@@ -133,8 +133,8 @@ def test_the_path_of_every_solve_is_recorded(model, climb):
     ctrl = make("iterated", model, climb)
     res = ctrl.solve(*off_hover_step(climb))
     assert len(res.iteration_paths) == res.iterations or res.fallback
-    assert set(res.iteration_paths) <= {"qp", "socp"}
-    assert res.path == ("socp" if "socp" in res.iteration_paths else "qp")
+    assert set(res.iteration_paths) <= {"qp", "sqp", "socp"}  # "sqp": the fast route's cone solve (algorithms/fast.py)
+    assert res.path == ("qp" if set(res.iteration_paths) == {"qp"} else "socp")
     assert make("plain", model, climb).solve(*off_hover_step(climb)).path == "qp"
 
 

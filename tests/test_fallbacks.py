@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from contractive_mpc import DiscreteModel, PlainNMPC, Quadcopter
+from contractive_mpc.algorithms.fast import FAST_ENV
 from contractive_mpc.baselines import IpoptNMPC
 from contractive_mpc.scenarios import climb_forward_land
 from contractive_mpc.simulation import simulate
@@ -47,13 +48,24 @@ def assert_falls_back_at(result, steps):
     assert all(str(result.status[k]).startswith("solver_error") for k in steps)
 
 
-def test_the_direct_backend_falls_back_when_the_solver_raises(setting):
+def test_the_direct_backend_falls_back_when_the_solver_raises(setting, monkeypatch):
     model, sc = setting
+    monkeypatch.setenv(FAST_ENV, "0")  # the cvxpy path's direct backend (the fast route has its own test below)
     ctrl = PlainNMPC(model, sc.Q, sc.R)
     assert ctrl.backend == "direct"
     adapter = ctrl._backend_impl.adapter  # the solver driven in place (backends/inplace.py)
     adapter.solve = Failing(adapter.solve, FAIL_AT, RuntimeError("solver crashed"))
     assert_falls_back_at(simulate(ctrl, sc, n_steps=STEPS), FAIL_AT)
+
+
+def test_the_fast_route_falls_back_when_the_solver_raises(setting, monkeypatch):
+    import daqp
+
+    model, sc = setting
+    ctrl = PlainNMPC(model, sc.Q, sc.R)
+    monkeypatch.setattr(daqp, "solve", Failing(daqp.solve, FAIL_AT, RuntimeError("solver crashed")))
+    assert_falls_back_at(simulate(ctrl, sc, n_steps=STEPS), FAIL_AT)
+    assert ctrl.fast_route() is not None
 
 
 def test_the_cvxpy_backend_falls_back_when_the_solver_raises(setting):

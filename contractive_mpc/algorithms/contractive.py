@@ -49,6 +49,7 @@ class ContractiveNMPC(PlainNMPC):
     #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
     #: package's classes itself, so that a subclass of yours takes the cvxpy path.
     fast_cones = ("(15)",)
+    fast_max_horizon = 5  # the longest horizon at which the fast route was measured faster (docs/design.md)
     compile_memory_quadratic = 0.12  # fit of the measured compile peak (docs/design.md, "Facts measured")
 
     def constraint_groups(self) -> dict[str, list[cp.Constraint]]:

@@ -4,9 +4,13 @@ When it is taken
 ----------------
 For the package's own problem classes (:class:`PlainNMPC`, :class:`ContractiveNMPC`,
 :class:`TubeRobustNMPC`, :class:`IteratedRobustNMPC`; a subclass of yours takes the cvxpy
-path) with no constraint of yours (``add_constraint``), the default solvers (DAQP on the
-condensed QP; with cones, DAQP screening in front of CLARABEL: what ``"auto"`` picks up to
-``DENSE_QP_LIMIT``, named or not), no solver options and the direct backend. Anything else
+path) up to the horizon each class declares (``fast_max_horizon``: 10 for the plain and the
+iterated controller, 5 for the contractive and the tube controller, where the route was
+measured faster than the cvxpy path: the pass function's products of the sparse condensed
+matrices grow as N^3, docs/design.md), with no constraint of yours (``add_constraint``), the
+default solvers (DAQP on the condensed QP; with cones, DAQP screening in front of CLARABEL:
+what ``"auto"`` picks up to ``DENSE_QP_LIMIT``, named or not), no solver options and the
+direct backend. Anything else
 takes the cvxpy path of :mod:`.backends`, unchanged. ``CONTRACTIVE_MPC_FAST=0`` in the
 environment turns the route off (to compare the two).
 
@@ -54,6 +58,9 @@ def ineligibility(ctrl) -> str | None:
     cones = type(ctrl).__dict__.get("fast_cones")
     if cones is None:
         return f"{type(ctrl).__name__} is not one of the package's problem classes"
+    limit = type(ctrl).__dict__.get("fast_max_horizon", 0)
+    if ctrl.horizon > limit:
+        return f"horizon N = {ctrl.horizon} above the route's {limit} for {type(ctrl).__name__}"
     if ctrl.user_groups():
         return "constraints of your own (add_constraint)"
     if (ctrl.solver, ctrl.qp_solver) != ROUTE_SOLVERS[bool(cones)]:

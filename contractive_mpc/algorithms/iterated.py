@@ -133,6 +133,7 @@ class IteratedRobustNMPC(TubeRobustNMPC):
     #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
     #: package's classes itself, so that a subclass of yours takes the cvxpy path.
     fast_cones = ("(15)", "(21)")
+    fast_max_horizon = 10  # the longest horizon at which the fast route was measured faster (docs/design.md)
 
     def __init__(self, model, Q, R, *, max_iterations: int = 3, tolerance: float = 0.1,
                  bounds: str = "previous_pass", **kwargs):

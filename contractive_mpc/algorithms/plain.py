@@ -63,6 +63,7 @@ class PlainNMPC(ConvexController):
     #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
     #: package's classes itself, so that a subclass of yours takes the cvxpy path.
     fast_cones = ()
+    fast_max_horizon = 10  # the longest horizon at which the fast route was measured faster (docs/design.md)
 
     # ------------------------------------------------------------------ the problem (14)
     def cost(self) -> cp.Expression:

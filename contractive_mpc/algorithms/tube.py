@@ -140,6 +140,7 @@ class TubeRobustNMPC(ContractiveNMPC):
     #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
     #: package's classes itself, so that a subclass of yours takes the cvxpy path.
     fast_cones = ("(15)", "(21)")
+    fast_max_horizon = 5  # the longest horizon at which the fast route was measured faster (docs/design.md)
     compile_memory_quadratic = 0.37  # fit of the measured compile peaks (docs/design.md, "Facts measured")
 
     def __init__(self, model: DiscreteModel, Q, R, *, wind_bound: float = 1.0,

@@ -145,6 +145,15 @@ class FastPass:
             cone solve whose certificate fails. Without one such a pass is reported with status
             ``"solver_error"``.
         """
+        try:
+            return self._solve(data, b15, b21, fallback)
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as exc:  # a solver that raises costs this pass only (the caller falls back, Remark 3)
+            status = f"solver_error: {type(exc).__name__}: {exc}".splitlines()[0][:200]
+            return PassSolution(status, None, "qp", float("nan"), float("nan"))
+
+    def _solve(self, data, b15, b21, fallback) -> PassSolution:
         import daqp
 
         if np.any(data.lower > data.upper):  # an empty box: infeasible as it stands (as DaqpCondensed says)
