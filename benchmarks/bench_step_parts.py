@@ -4,14 +4,18 @@ Run from the repository root::
 
     .venv/bin/python benchmarks/bench_step_parts.py            # N = 3 and 10, both bounds readings, about 1 min
     .venv/bin/python benchmarks/bench_step_parts.py --quick    # 100 steps, N = 3 only
+    .venv/bin/python benchmarks/bench_step_parts.py --cvxpy    # the same on the cvxpy path
 
-The iterated controller (Algorithm 2 around problem (22), the package's defaults otherwise, rollout
-Jacobians compiled beforehand, BLAS pinned to one thread) flies Sec. 5.1 (``climb_forward_land(0)``, 350
-steps after a 20-step warm-up and ``reset()``). Methods of the package are wrapped with a CPU-time counter
-(``time.process_time``); a wrapped method called inside another is counted in both, so the rows overlap
-(``solve_linearized`` holds ``screened``, which holds the QP and Clarabel). Printed: CPU per step, calls per
-step and CPU per call of each part, and the step's total. The wrappers themselves cost about 1 µs a call.
-The script asserts nothing.
+The iterated controller (Algorithm 2 around problem (22), the package's defaults otherwise: the fast route of
+``algorithms/fast.py``; rollout Jacobians and the fast route's functions compiled beforehand, BLAS pinned to
+one thread) flies Sec. 5.1 (``climb_forward_land(0)``, 350 steps after a 20-step warm-up and ``reset()``).
+Methods of the package are wrapped with a CPU-time counter (``time.process_time``); a wrapped method called
+inside another is counted in both, so the rows overlap (``solve_pass`` holds the fast pass's solve, which
+holds the cone solve). Printed: CPU per step, calls per step and CPU per call of each part, the step's total,
+and one pass on the fast route without its cone solve (issue 19's target: <= 100 us at N = 3): the
+linearization, the bounds and ``solve_pass`` of a pass, less the cone solves, per pass. ``--cvxpy`` measures
+the cvxpy path instead (``CONTRACTIVE_MPC_FAST=0``). The wrappers themselves cost about 1 us a call. The
+script asserts nothing.
 """
 
 from __future__ import annotations
