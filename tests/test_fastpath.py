@@ -189,6 +189,10 @@ def test_structured_cone_solve_gives_clarabels_value(recorded):
             assert status == "optimal"
             assert sol.J == pytest.approx(value, rel=1e-6), name
             assert all(v <= conesolve.KKT_TOL for v in sol.certificate.values())
+            # The numpy form of the functions (used above CONE_FUNCTION_MAX_HORIZON) reaches the same optimum.
+            start = fp.solve(data, np.inf, np.inf).du.ravel()  # the box QP's point, where the cone solve starts
+            by_numpy = conesolve.solve(fp.cone_data(data), bounds["J0"], bounds["J0_delta"], start)
+            assert by_numpy.certified and by_numpy.value == pytest.approx(value, rel=1e-6)
             # Where (15) and (21) are both tight the multipliers are not unique ((15) bounds the objective
             # itself); count the solves where Clarabel's interior point puts weight on (15).
             bound15 += ctrl.dual("(15)") > 1e-4

@@ -165,6 +165,17 @@ def values(data: ConeData, y: np.ndarray, *, hessian: bool = False) -> ConeValue
     return ConeFunctions(data)(y, hessian=hessian)
 
 
+def cone_values(data: ConeData, y: np.ndarray) -> tuple[float, float]:
+    """``J`` and ``J^Delta`` (21) at ``y``, without derivatives."""
+    r = data.M @ y + data.m
+    N, nx = data.horizon, data.nx
+    stages = r[:N * nx].reshape(N, nx)
+    norms = np.append(np.sqrt(np.einsum("kj,kj->k", stages, stages)), np.sqrt(r[-nx:] @ r[-nx:]))
+    c = data.weights
+    J = float(r @ r)
+    return J, J + 2.0 * float(c @ norms) + float(c @ c)
+
+
 def holds(data: ConeData, y: np.ndarray, b15: float, b21: float | None, rtol: float) -> tuple[bool, bool]:
     """Whether (15) and (21) hold at ``y`` in their cone form, ``|r| <= sqrt(b) (1 + rtol)``.
 
@@ -368,4 +379,4 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, evaluate=No
 
 
 __all__ = ["BOX_TOL", "KKT_TOL", "MAX_ITERATIONS", "ConeData", "ConeFunctions", "ConeSolution", "ConeValues", "holds",
-           "compiled_evaluator", "kkt_residuals", "numpy_evaluator", "solve", "values"]
+           "compiled_evaluator", "cone_values", "kkt_residuals", "numpy_evaluator", "solve", "values"]

@@ -33,6 +33,12 @@ _BIG = 1e30
 #: Cone labels a pass can carry, by the problem class: (15) for problems (17) and (22), (21) for (22).
 CONE_LABELS = ("(15)", "(21)")
 
+#: Longest horizon at which the cone solve evaluates its functions by the compiled cone function: one call
+#: is 15 us at N = 3 against about 60 us for the numpy form, but the compiled form multiplies the blocks
+#: M_i'M_i at every iterate in CasADi's sparse product (about 0.7 ms a call at N = 10 under load), where
+#: numpy forms them once per cone solve (``conesolve.ConeFunctions``).
+CONE_FUNCTION_MAX_HORIZON = 5
+
 
 @dataclass(frozen=True)
 class PassSolution:
@@ -110,7 +116,8 @@ class FastPass:
         self.cones = tuple(cones)
         self.function = PassFunction(model, horizon, L_Q, L_R, u_lower, u_upper, remainder_M=remainder_M,
                                      wind_bound=wind_bound, compiled=compiled)
-        self.evaluate = ConeFunction(self.horizon, model.nx, model.nu, model.nd, compiled) if cones else None
+        compiled_cones = cones and self.horizon <= CONE_FUNCTION_MAX_HORIZON
+        self.evaluate = ConeFunction(self.horizon, model.nx, model.nu, model.nd, compiled) if compiled_cones else None
         self.screen_rtol = float(screen_rtol)
         self.daqp_settings = {"primal_tol": conesolve.BOX_TOL, **(daqp_settings or {})}
         self.cone_iterations = int(cone_iterations)
@@ -171,9 +178,10 @@ class FastPass:
             return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", float(r @ r), float("nan"), mu=mu,
                                 iterations=iterations)
         has15, has21 = "(15)" in self.cones, "(21)" in self.cones
-        function = self.evaluate
-        function.bind(data.flat)
-        J, J_delta = function(y)[:2]
+        # J and J^Delta at the QP point in numpy (a product with M and N + 1 block norms; the compiled cone
+        # function also forms the Lagrangian's Hessian, 20x dearer at N = 10, which only the cone solve needs).
+        cone = self.cone_data(data)
+        J, J_delta = conesolve.cone_values(cone, y)
         rtol = 1.0 + self.screen_rtol
         # (15), (21) in their cone form |r| <= sqrt(b), as the screening checks them (backends/screening.py).
         if (not has15 or np.sqrt(J) <= np.sqrt(b15) * rtol) and (not has21 or np.sqrt(J_delta) <= np.sqrt(b21) * rtol):
@@ -181,8 +189,11 @@ class FastPass:
                                 J_delta if has21 else float("nan"), mu=mu, iterations=iterations)
         # Only the cones the class has: a missing one gets a bound no point reaches.
         b15, b21 = (b15 if has15 else _BIG), (b21 if has21 else _BIG)
-        evaluate = conesolve.compiled_evaluator(function, b15, b21)
-        sol = conesolve.solve(self.cone_data(data), b15, b21, y, evaluate=evaluate, max_iterations=self.cone_iterations,
+        evaluate = None  # numpy's (conesolve.numpy_evaluator), with the blocks' products formed once
+        if self.evaluate is not None:
+            self.evaluate.bind(data.flat)
+            evaluate = conesolve.compiled_evaluator(self.evaluate, b15, b21)
+        sol = conesolve.solve(cone, b15, b21, y, evaluate=evaluate, max_iterations=self.cone_iterations,
                               daqp_settings=self.daqp_settings)
         if sol.certified:
             return PassSolution("optimal", sol.y.reshape(self.horizon, self.nu), "sqp", sol.value,
@@ -194,4 +205,4 @@ class FastPass:
         return fallback(data)
 
 
-__all__ = ["CONE_LABELS", "FastPass", "PassSolution"]
+__all__ = ["CONE_FUNCTION_MAX_HORIZON", "CONE_LABELS", "FastPass", "PassSolution"]
