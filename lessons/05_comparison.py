@@ -203,7 +203,7 @@ def lockstep(controllers, scenario, n_steps):
             log[name]["error"].append(np.linalg.norm(x[name][:3] - x_ref[0, :3]))
             log[name]["passes"].append(res.iterations)
             log[name]["fallbacks"] += bool(res.fallback)
-            log[name]["paths"].extend(res.iteration_paths or (res.path,))   # "qp" or "socp", per pass
+            log[name]["paths"].extend(res.iteration_paths or (res.path,))   # "qp", "sqp" or "socp", per pass
             x[name] = model.step(x[name], res.u[0], scenario.wind[k])
     return {name: {"cpu_ms": 1e3 * np.median(entry["cpu"][1:]), "rms": np.sqrt(np.mean(np.square(entry["error"]))),
                    "passes": np.mean(entry["passes"]), "qp_share": np.mean(np.array(entry["paths"]) == "qp"),
@@ -224,21 +224,36 @@ for name, row in timed.items():
           f"{row['cpu_ms']:10.2f} ms {row['cpu_ms'] / reference_ms:6.2f}")
 
 # %% [markdown]
-# Measured on the whole maneuver (400 steps, 2-core machine shared with other jobs; the ratios, not the
-# milliseconds, are what carries over to another machine; two lockstep runs gave ratios within 5 % of each
-# other):
+# Measured on the whole maneuver (400 steps, 2-core machine shared with other jobs and busy, load 7-10; the
+# ratios, not the milliseconds, are what carries over to another machine). The package solves each pass of
+# its own controllers on the fast route (`docs/design.md`, decision 17: one compiled function for a pass's
+# condensed data, DAQP on 12 variables, the cone program by a certified sequential QP); the cvxpy path it
+# replaced is the row with `CONTRACTIVE_MPC_FAST=0`. Plain NMPC at $N = 15$ is above the route's horizon and
+# takes the cvxpy path (the faster one there). The table comes from `lockstep` above flown with three more
+# controllers side by side (the cvxpy path, `bounds="instant"`, IPOPT), means beside medians:
 #
-# | controller | N | RMS error | passes per instant | passes settled by the QP | CPU ms per step | ratio to the iterated N = 3 |
-# |---|---:|---:|---:|---:|---:|---:|
-# | iterated robust NMPC (Algorithm 2) | 3 | 0.236 m | 3.00 | 81 % | 4.3 | 1 |
-# | Cannon et al. | 3 | 0.244 m | 4.00 | 0 % | 59 | 14 |
-# | plain NMPC (14) | 3 | 1.054 m | 1 | 100 % | 0.85 | 0.20 |
-# | plain NMPC (14) | 15 | 0.173 m | 1 | 100 % | 1.2 | 0.28 |
+# | controller | N | RMS error | passes per instant | passes by route | CPU ms per step, median | mean | mean, ratio to the iterated N = 3 |
+# |---|---:|---:|---:|---|---:|---:|---:|
+# | iterated robust NMPC (Algorithm 2) | 3 | 0.236 m | 3.00 | qp 81 %, sqp 19 % | 2.44 | 2.59 | 1 |
+# | the same on the cvxpy path | 3 | 0.236 m | 3.00 | qp 81 %, socp 19 % | 6.58 | 6.28 | 2.43 |
+# | iterated, `bounds="instant"` | 3 | 0.244 m | 3.00 | qp 100 % | 2.08 | 2.15 | 0.83 |
+# | Cannon et al. | 3 | 0.244 m | 4.00 | socp 100 % | 58 | 59 | 23 |
+# | plain NMPC (14) | 3 | 1.054 m | 1 | qp 100 % | 0.85 | 0.94 | 0.36 |
+# | plain NMPC (14) | 15 | 0.173 m | 1 | qp 100 % | 1.74 | 1.82 | 0.70 |
+# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | - | - | 14.8 | 15.1 | 5.8 |
 #
-# Two of the paper's computational claims do not carry over to this implementation. Cannon et al.'s
+# Counts that no machine changes, per step: the iterated controller makes 4 rollouts of 3 stages with their
+# Jacobians (3 passes and the reported tube: 12 stage Jacobians), 3 QPs of 12 variables and, at 19 % of its
+# passes, a cone program of 12 variables solved in 2-4 sequential-QP iterations; plain NMPC at $N = 15$ makes
+# 1 rollout of 15 stages (15 stage Jacobians) and 1 QP of 60 variables.
+#
+# Two of the paper's computational claims still do not carry over to this implementation. Cannon et al.'s
 # algorithm is much more than "three or four times" dearer, and plain NMPC at the horizon that matches,
-# $N = 15$, is *cheaper* per step than the iterated controller at $N = 3$: one QP of 15 stages costs less
-# than three linearize-and-solve passes of 3 stages with their tubes. Question 4 asks why.
+# $N = 15$, is *cheaper* per step than the iterated controller at $N = 3$ (by a factor of 1.4 now, 3.5 before
+# the fast route): one QP of 15 stages costs less than three linearize-and-solve passes of 3 stages with
+# their tubes, because what a pass costs here is mostly Python around arithmetic of microseconds
+# (`benchmarks/README.md`, `bench_step_parts.py`). What does hold: the iterated controller is 5.8x cheaper
+# than the full NLP at the same horizon and accuracy. Question 4 asks why.
 #
 # A caution about the baseline: Cannon et al.'s controller as implemented here is fragile. With the reference
 # times of the loop written `Ts * (k + i)` instead of `k * Ts + Ts * i` (the same numbers up to the last bit)
