@@ -50,7 +50,8 @@ from contractive_mpc.compare import Comparison, compare
 np.set_printoptions(precision=4, suppress=True, linewidth=110)
 # cvxpy warns "Solution may be inaccurate" when Clarabel stops at reduced accuracy. The package then
 # checks the point against every constraint before it uses it and keeps the solver status in the
-# result (contractive_mpc/algorithms/plain.py), so the warning adds nothing to a lesson.
+# result (`ConvexController.accept`, contractive_mpc/algorithms/base.py), so the warning adds nothing
+# to a lesson.
 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
 # CONTRACTIVE_MPC_FAST=1 shortens every closed loop (the test suite turns it on).
 print("fast mode:", settings.fast_mode())
@@ -77,7 +78,8 @@ print(fig5.format_table(title="Sec. 5.1, seed 0, warm start (16) read literally"
 
 # %% [markdown]
 # "success" is the package's landing criterion, judged at the touchdown time (on the ground within
-# 5 cm, within 0.5 m of the pad); a shortened run cannot be judged ("n/a"). `Comparison.plot()` returns a
+# 0.3 m, within 0.5 m of the pad, never lost; the footer of the table says it); a shortened run cannot be
+# judged ("n/a"). `Comparison.plot()` returns a
 # matplotlib figure: accuracy against computation on the left, the position error of each run against
 # time on the right (the Fig. 5 of the paper).
 

@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from contractive_mpc import PlainNMPC
 from contractive_mpc import compare as cmp
 from contractive_mpc.algorithms.result import SolveResult
-from contractive_mpc.compare_cli import add_parser
+from contractive_mpc.compare.cli import add_parser
 from contractive_mpc.errors import ComparisonInterrupted, InvalidInputError, SchedulerUnreachableError
 from contractive_mpc.scenarios import climb_forward_land
 from contractive_mpc.simulation import LOST_POSITION_ERROR, SimulationResult
@@ -167,7 +167,7 @@ class FreeFall:
 
 
 def test_compare_takes_factories_and_instances_with_their_labels(fast_comparison):
-    ctrl = plain_factory(cmp._model(), climb_forward_land(), 3)
+    ctrl = plain_factory(cmp.controllers._model(), climb_forward_land(), 3)
     got = cmp.compare({"factory": plain_factory, "instance": ctrl, "named": "plain"}, seeds=[0, 1], n_steps=FAST)
     by_label = {}
     for row in got.rows:
@@ -182,7 +182,7 @@ def test_a_factory_runs_in_worker_processes_and_an_instance_is_refused_there():
     rows = cmp.compare({"lam": lambda m, s, n: PlainNMPC(m, s.Q, s.R, horizon=n)}, seeds=[0, 1], n_steps=10,
                        n_jobs=2).rows
     assert [r["seed"] for r in rows] == [0, 1] and all(r["completed"] for r in rows)
-    ctrl = plain_factory(cmp._model(), climb_forward_land(), 3)
+    ctrl = plain_factory(cmp.controllers._model(), climb_forward_land(), 3)
     with pytest.raises(InvalidInputError, match=r"algorithms: \['plain'\] are controller instances.*factory"):
         cmp.compare([ctrl], n_steps=10, n_jobs=2)
 
@@ -205,7 +205,7 @@ def test_a_broken_factory_is_refused_before_the_first_case():
 
 
 def test_lost_flights_are_flagged_and_counted():
-    got = cmp.compare([FreeFall(cmp._model())], seeds=[0, 1], n_steps=20)
+    got = cmp.compare([FreeFall(cmp.controllers._model())], seeds=[0, 1], n_steps=20)
     for row, run in zip(got.rows, got.runs, strict=True):
         assert row["lost"] is True and run.lost
         k = int(np.argmax(run.position_error > LOST_POSITION_ERROR))
@@ -282,7 +282,7 @@ def test_a_dask_sweep_loses_nothing_when_a_worker_is_killed_mid_run(tmp_path, fa
 def test_tables_are_bit_identical_whatever_the_order_and_the_engine(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     kw = {"seeds": [0, 1], "n_steps": 8}
-    cmp._controller.cache_clear()
+    cmp.controllers._controller.cache_clear()
     cmp.compare(["tube", "plain"], out=tmp_path / "jobs1", **kw)
     reference = table_without_timings(tmp_path / "jobs1")
     cmp.compare(["tube", "plain"], out=tmp_path / "reversed", **{**kw, "seeds": [1, 0]})  # the same controllers
@@ -460,6 +460,48 @@ def test_robustness_sweep_judges_landings_and_stops_an_algorithm_once_it_fails()
     assert "100 %" in sweep.format_success_table() and "0 %" in sweep.format_success_table()
 
 
+
+def test_the_papers_flight_and_the_readme_examples_count_as_successes():
+    # The README's example flies the iterated robust NMPC at N = 3 on seeds 0 and 1; seed 0 is the flight of
+    # Fig. 2, 5.6 cm above the ground at the touchdown time (a failure under the former 5 cm tolerance).
+    got = cmp.compare(["iterated"], seeds=[0, 1])
+    for row in got.rows:
+        assert row["evaluated_at_s"] == pytest.approx(35.0)
+        assert row["success"] is True and row["failure"] == "", row
+    assert got.summary()[0]["success_rate"] == 1.0
+    assert "| 100 %" in got.format_table() and "success: share of the runs judged" in got.format_table()
+
+
+class StuckThrottle:
+    """Plain NMPC whose rotors stick at 1.1 x the hover speed from 5 s to 6.5 s: the vehicle climbs away (lost), then
+    flies back and lands on the pad."""
+
+    name = "stuck"
+
+    def __init__(self, model, scenario, horizon):
+        self.inner = PlainNMPC(model, scenario.Q, scenario.R, horizon=horizon, warm_start="hover")
+        self.model, self.horizon, self.k = model, horizon, 0
+
+    def reset(self):
+        self.k = 0
+        self.inner.reset()
+
+    def solve(self, x, x_ref, u_ref, d):
+        res = self.inner.solve(x, x_ref, u_ref, d)
+        if 50 <= self.k < 65:
+            res.u[0] = 1.1 * self.model.model.hover_speed
+        self.k += 1
+        return res
+
+
+def test_a_lost_flight_is_a_failure_even_when_it_lands():
+    (row,) = cmp.compare({"stuck": StuckThrottle}, seeds=[0]).rows
+    assert row["lost"] is True and 5.0 < row["lost_at_s"] < 7.0
+    # Every other condition of the criterion holds: only the lost flight makes it fail.
+    assert row["completed"] and row["fallbacks"] == 0 and row["min_altitude_m"] >= -cmp.GROUND_TOLERANCE
+    assert abs(row["touchdown_altitude_m"]) <= cmp.GROUND_TOLERANCE and row["landing_error_m"] < cmp.LANDING_BOUND
+    assert row["success"] is False and row["failure"].startswith("lost at"), row
+
 def test_equal_accuracy_ratio_picks_the_shortest_matching_horizon():
     def row(alg, N, rms, ms):
         return {"algorithm": alg, "N": N, "scenario": "s", "wind_N": 1.0, "seed": 0, "rms_error_m": rms,
@@ -488,3 +530,12 @@ def test_compare_command_prints_the_table_and_writes_the_files(tmp_path, capsys)
     assert len(list((tmp_path / cmp.RUNS_FOLDER).iterdir())) == 1
     with pytest.raises(SystemExit):
         parser.parse_args(["compare", "--algorithms", "nope"])
+
+
+def test_the_old_command_module_still_imports_with_a_deprecation_warning():
+    import importlib
+
+    sys.modules.pop("contractive_mpc.compare_cli", None)
+    with pytest.warns(DeprecationWarning, match=r"contractive_mpc\.compare\.cli"):
+        old = importlib.import_module("contractive_mpc.compare_cli")
+    assert old.add_parser is add_parser

@@ -21,17 +21,21 @@ _CLARABEL_UPDATE = {"presolve_enable": False, "input_sparse_dropzeros": False}
 
 
 class ClarabelInPlace(InPlaceSolver):
-    """Clarabel's ``DefaultSolver``, its data updated with ``update`` at every solve."""
+    """Clarabel's ``DefaultSolver``, its data updated with ``update`` at every solve.
+
+    Parameters
+    ----------
+    compiled : CompiledProblem
+        The problem compiled for this solver.
+    options : dict or None, optional
+        The solver's settings by name, over :attr:`defaults` (checked now).
+    """
 
     name = "CLARABEL"
-    # Clarabel's defaults (1e-8) declare "AlmostSolved" (cvxpy: optimal_inaccurate) on about
-    # 1 % of the Sec. 5.2 steps of the tube problem, whose residuals stall near 5e-8: measured
-    # on this package. 1e-7 is still far below anything the closed loop can feel.
-    # One step of iterative refinement instead of Clarabel's 10: 1.2-1.35x per cone solve with the
-    # same status on all 2359 recorded tube solves of both maneuvers (benchmarks/bench_clarabel.py,
-    # bench_cone_forms.py); in closed loop (contractive, tube, iterated; Sec. 5.1, Sec. 5.2 with and
-    # without gusts) the inputs moved by at most 5e-6 rad/s and the RMS error by less than 1e-9 m.
-    # None (refinement off) gave 35-49 inaccurate solves: not acceptable.
+    # Clarabel's defaults (1e-8) declare "AlmostSolved" (cvxpy: optimal_inaccurate) on some steps
+    # of the tube problem, whose residuals stall just above them; 1e-7 is still far below anything
+    # the closed loop can feel. One step of iterative refinement instead of Clarabel's 10 is faster
+    # with the same statuses; none at all is not acceptable. Measured: docs/design.md, "Facts measured".
     defaults = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "iterative_refinement_max_iter": 1}
 
     def __init__(self, compiled, options=None):
@@ -76,7 +80,19 @@ class ClarabelInPlace(InPlaceSolver):
         return P_values, q, -A_values, b, offset
 
     def matrices(self, P_values, A_values) -> tuple[sp.csc_array, sp.csc_array]:
-        """Clarabel's ``P`` (upper triangle) and ``A`` as sparse matrices from their nonzeros."""
+        """Clarabel's ``P`` (upper triangle) and ``A`` as sparse matrices from their nonzeros.
+
+        Parameters
+        ----------
+        P_values : numpy.ndarray
+            The nonzeros of the upper triangle of ``P`` (:meth:`clarabel_data`).
+        A_values : numpy.ndarray
+            The nonzeros of ``-A`` (:meth:`clarabel_data`).
+
+        Returns
+        -------
+        tuple of scipy.sparse.csc_array
+        """
         c = self.compiled
         return (sp.csc_array((P_values, *self._P_upper_pattern), shape=(c.n, c.n)),
                 sp.csc_array((A_values, *c.A_pattern), shape=(c.m, c.n)))
