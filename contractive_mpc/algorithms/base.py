@@ -639,7 +639,12 @@ class ConvexController:
     def fast_route(self):
         """The fast route of :meth:`solve_pass` (:mod:`.fast`), or None when this controller takes the cvxpy path.
 
-        Decided at the first pass (constraints of yours may be added until then).
+        Decided at the first pass (constraints of yours may be added until then); why a controller
+        takes the cvxpy path: :func:`.fast.ineligibility`.
+
+        Returns
+        -------
+        FastRoute or None
         """
         if not self._fast_decided:
             self._fast_decided = True

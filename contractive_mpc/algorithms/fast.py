@@ -52,7 +52,16 @@ ROUTE_SOLVERS = {False: ("DAQP", None), True: ("CLARABEL", "DAQP")}
 
 
 def ineligibility(ctrl) -> str | None:
-    """Why the fast route does not apply to a controller, or None when it does (module docstring)."""
+    """Why the fast route does not apply to a controller, or None when it does (module docstring).
+
+    Parameters
+    ----------
+    ctrl : ConvexController
+
+    Returns
+    -------
+    str or None
+    """
     if os.environ.get(FAST_ENV, "1").strip() == "0":
         return f"{FAST_ENV}=0"
     cones = type(ctrl).__dict__.get("fast_cones")
@@ -101,6 +110,16 @@ class FastRoute:
 
         The tube's widths do not depend on the references, so the applied tube of decision 9
         (``step_fields``, which has none) is read with the instant's.
+
+        Parameters
+        ----------
+        lin : Linearization
+        x_ref : numpy.ndarray, shape (N + 1, nx), optional
+        u_ref : numpy.ndarray, shape (N, nu), optional
+
+        Returns
+        -------
+        PassData
         """
         if x_ref is None:
             x_ref, u_ref = self._refs
@@ -117,14 +136,42 @@ class FastRoute:
 
     # ------------------------------------------------------------------ one pass
     def solve(self, lin: Linearization, x_ref, u_ref, J0: float, J0_delta: float) -> tuple[object, PassSolution] | None:
-        """Solve one pass: ``(data, solution)``, or None when the cone solve's certificate failed."""
+        """Solve one pass.
+
+        Parameters
+        ----------
+        lin : Linearization
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+        u_ref : numpy.ndarray, shape (N, nu)
+        J0, J0_delta : float
+            The bounds of (15) and (21).
+
+        Returns
+        -------
+        tuple or None
+            ``(data, solution)``, or None when the cone solve's certificate failed (the caller then
+            takes the cvxpy path).
+        """
         data = self.data(lin, x_ref, u_ref)
         sol = self.fast.solve(data, J0 if "(15)" in self.cones else None, J0_delta if self.tube else None,
                               fallback=lambda _: None)
         return None if sol is None else (data, sol)
 
     def active(self, sol: PassSolution, J0: float, J0_delta: float, dual_tol: float, margin_tol: float) -> tuple:
-        """The active inequality groups at a pass's solution, as ``ConvexController.active_constraints`` reads them."""
+        """The active inequality groups at a pass's solution, as ``ConvexController.active_constraints`` reads them.
+
+        Parameters
+        ----------
+        sol : PassSolution
+        J0, J0_delta : float
+            The bounds of (15) and (21).
+        dual_tol, margin_tol : float
+            ``ACTIVE_DUAL_TOL`` and ``ACTIVE_MARGIN_TOL`` of ``algorithms/base.py``.
+
+        Returns
+        -------
+        tuple of str
+        """
         out = []
         if sol.mu is not None and float(np.max(np.abs(sol.mu))) > dual_tol:
             out.append("U")
@@ -145,7 +192,15 @@ class FastRoute:
             self.write(data, sol, bounds.J0, bounds.J0_delta)
 
     def write(self, data, sol: PassSolution, J0: float, J0_delta: float) -> None:
-        """Put a pass's solution and multipliers into the cvxpy Variables and dual values (module docstring)."""
+        """Put a pass's solution and multipliers into the cvxpy Variables and dual values (module docstring).
+
+        Parameters
+        ----------
+        data : PassData
+        sol : PassSolution
+        J0, J0_delta : float
+            The bounds of (15) and (21) (the cones' multipliers in their cone form scale with their roots).
+        """
         ctrl = self.ctrl
         groups = ctrl.constraints
         if sol.du is None:

@@ -29,6 +29,16 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     ``grad J^Delta`` and ``W`` (n x n, symmetric). The stage-0 block has no tube weight
     (``w_0 = 0``) and is left out; a block whose residual vanishes gives NaN derivatives
     (``J^Delta`` is not differentiable there; the certificate then fails).
+
+    Parameters
+    ----------
+    N, nx, nu, nd : int
+        Horizon and the model's numbers of states, inputs and disturbance components.
+
+    Returns
+    -------
+    casadi.Function
+        Named ``cone_N<N>``.
     """
     n = N * nu
     shapes = output_shapes(N, nx, nu, nd)
@@ -90,7 +100,13 @@ class ConeFunction:
         return self.compiled.mode
 
     def bind(self, flat: np.ndarray) -> None:
-        """Evaluate at the pass whose output vector is ``flat`` (kept alive here)."""
+        """Evaluate at the pass whose output vector is ``flat`` (kept alive here).
+
+        Parameters
+        ----------
+        flat : numpy.ndarray
+            :attr:`PassData.flat` of the pass.
+        """
         self._data = flat
 
     def __call__(self, y: np.ndarray, lam15: float = 0.0, lam21: float = 0.0, mu: np.ndarray | None = None):

@@ -161,12 +161,36 @@ class ConeFunctions:
 
 
 def values(data: ConeData, y: np.ndarray, *, hessian: bool = False) -> ConeValues:
-    """``J``, ``J^Delta`` (21) and their gradients (and the Hessian of ``J^Delta``) at ``y``."""
+    """``J``, ``J^Delta`` (21) and their gradients (and the Hessian of ``J^Delta``) at ``y``.
+
+    Parameters
+    ----------
+    data : ConeData
+    y : numpy.ndarray
+        The input moves.
+    hessian : bool, optional
+        Whether to form the Hessian of ``J^Delta`` too.
+
+    Returns
+    -------
+    ConeValues
+    """
     return ConeFunctions(data)(y, hessian=hessian)
 
 
 def cone_values(data: ConeData, y: np.ndarray) -> tuple[float, float]:
-    """``J`` and ``J^Delta`` (21) at ``y``, without derivatives."""
+    """``J`` and ``J^Delta`` (21) at ``y``, without derivatives.
+
+    Parameters
+    ----------
+    data : ConeData
+    y : numpy.ndarray
+        The input moves.
+
+    Returns
+    -------
+    J, J_delta : float
+    """
     r = data.M @ y + data.m
     N, nx = data.horizon, data.nx
     stages = r[:N * nx].reshape(N, nx)
@@ -179,8 +203,24 @@ def cone_values(data: ConeData, y: np.ndarray) -> tuple[float, float]:
 def holds(data: ConeData, y: np.ndarray, b15: float, b21: float | None, rtol: float) -> tuple[bool, bool]:
     """Whether (15) and (21) hold at ``y`` in their cone form, ``|r| <= sqrt(b) (1 + rtol)``.
 
-    The test of the QP-first screening (``backends.screening``); ``b21`` None for a problem
-    without (21) (then its answer is True).
+    The test of the QP-first screening (``backends.screening``).
+
+    Parameters
+    ----------
+    data : ConeData
+    y : numpy.ndarray
+        The input moves.
+    b15 : float
+        Right-hand side of (15), ``J <= b15``.
+    b21 : float or None
+        Right-hand side of (21); None for a problem without (21) (its answer is then True).
+    rtol : float
+        Relative tolerance on the cone form.
+
+    Returns
+    -------
+    tuple of bool
+        Whether (15) and (21) hold.
     """
     r = data.M @ y + data.m
     J = float(r @ r)
@@ -285,6 +325,16 @@ def numpy_evaluator(data: ConeData, b15: float, b21: float):
 
     The reference form of the compiled :class:`~.conefunction.ConeFunction` (``residuals`` the
     dict of :func:`kkt_residuals`).
+
+    Parameters
+    ----------
+    data : ConeData
+    b15, b21 : float
+        Right-hand sides of (15) and (21), for the residuals.
+
+    Returns
+    -------
+    callable
     """
     fn = ConeFunctions(data)
 
@@ -299,7 +349,19 @@ def numpy_evaluator(data: ConeData, b15: float, b21: float):
 
 
 def compiled_evaluator(function, b15: float, b21: float):
-    """The same from a bound :class:`~.conefunction.ConeFunction` (one compiled call per iterate)."""
+    """:func:`numpy_evaluator` from a bound :class:`~.conefunction.ConeFunction` (one compiled call per iterate).
+
+    Parameters
+    ----------
+    function : ConeFunction
+        Bound to the pass (:meth:`~.conefunction.ConeFunction.bind`).
+    b15, b21 : float
+        Right-hand sides of (15) and (21), for the residuals.
+
+    Returns
+    -------
+    callable
+    """
 
     def evaluate(y, lam15=0.0, lam21=0.0, mu=None):
         J, J_delta, dual, violation, comp, grad_J, grad_delta, W = function(y, lam15, lam21, mu)

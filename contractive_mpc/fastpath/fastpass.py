@@ -127,11 +127,32 @@ class FastPass:
 
     # ------------------------------------------------------------------ data
     def data(self, lin, x_ref, u_ref, L_P) -> PassData:
-        """The pass's data around a linearization (a rollout) with the terminal weight's factor ``L_P``."""
+        """The pass's data around a linearization (a rollout) with the terminal weight's factor ``L_P``.
+
+        Parameters
+        ----------
+        lin : Linearization
+        x_ref : numpy.ndarray, shape (N + 1, nx)
+        u_ref : numpy.ndarray, shape (N, nu)
+        L_P : numpy.ndarray, shape (nx, nx)
+
+        Returns
+        -------
+        PassData
+        """
         return self.function(lin, x_ref, u_ref, L_P)
 
     def cone_data(self, data: PassData) -> conesolve.ConeData:
-        """The cone program of a pass's data (:class:`.conesolve.ConeData`)."""
+        """The cone program of a pass's data.
+
+        Parameters
+        ----------
+        data : PassData
+
+        Returns
+        -------
+        conesolve.ConeData
+        """
         return conesolve.ConeData(M=data.M, m=data.m, H=data.H, f=data.f, lower=data.lower, upper=data.upper,
                                   weights=data.weights, nx=self.nx)
 
@@ -151,6 +172,11 @@ class FastPass:
             ``fallback(data) -> PassSolution``: the whole problem by the cone solver, for a
             cone solve whose certificate fails. Without one such a pass is reported with status
             ``"solver_error"``.
+
+        Returns
+        -------
+        PassSolution
+            A solver that raises gives status ``"solver_error: ..."`` and no solution (the caller falls back).
         """
         try:
             return self._solve(data, b15, b21, fallback)

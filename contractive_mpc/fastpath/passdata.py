@@ -103,9 +103,19 @@ class PassData:
 def remainder_blocks(M: np.ndarray, nx: int, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The blocks of a remainder bound's ``M`` (nx, nz, nz) that the tube recursion of (20) uses.
 
-    ``1/2 M_xx`` with rows ``(j, a)``, ``1/2 (M_xd + M_dx')`` with rows ``(j, a)`` and
-    ``1/2 M_dd`` with columns ``(a, b)``: the split of :meth:`RemainderBound.tube_widths`
-    (the input block meets a zero input deviation).
+    Parameters
+    ----------
+    M : numpy.ndarray, shape (nx, nz, nz)
+        ``RemainderBound.M``.
+    nx, nd : int
+        Numbers of states and of disturbance components (the first and the last blocks of ``z``).
+
+    Returns
+    -------
+    half_xx, half_cross, half_dd : numpy.ndarray
+        ``1/2 M_xx`` with rows ``(j, a)``, shape (nx nx, nx); ``1/2 (M_xd + M_dx')`` with rows
+        ``(j, a)``, shape (nx nx, nd); ``1/2 M_dd`` with columns ``(a, b)``, shape (nx, nd nd): the
+        split of :meth:`RemainderBound.tube_widths` (the input block meets a zero input deviation).
     """
     nz = M.shape[1]
     xs, ds = slice(0, nx), slice(nz - nd, nz)
@@ -129,7 +139,17 @@ def _argument_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, 
 
 
 def output_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...]]:
-    """numpy shape of each output (the fields of :class:`PassData`), by name."""
+    """numpy shape of each output (the fields of :class:`PassData`), by name, in the order of the output vector.
+
+    Parameters
+    ----------
+    N, nx, nu, nd : int
+        Horizon and the model's numbers of states, inputs and disturbance components.
+
+    Returns
+    -------
+    dict of str to tuple of int
+    """
     n, rows = N * nu, N * nx + N * nu + nx
     return {"S": ((N + 1) * nx, n),
             "M": (rows, n), "m": (rows,), "H": (n, n), "f": (n,), "lower": (n,), "upper": (n,),
@@ -142,6 +162,17 @@ def split_vector(vector: ca.MX, shapes: dict[str, tuple[int, ...]]) -> dict[str,
     CasADi reads a matrix column-major, so the C-ordered numpy array of shape (a, b) is the
     CasADi (b, a) matrix: each block is the transpose of its numpy array (a vector is itself;
     an (N, a, b) array is the (b, N a) matrix of the N transposed blocks side by side).
+
+    Parameters
+    ----------
+    vector : casadi.MX
+        The flat vector.
+    shapes : dict of str to tuple of int
+        The numpy shape of each block, in order.
+
+    Returns
+    -------
+    dict of str to casadi.MX
     """
     out, start = {}, 0
     for name, shape in shapes.items():
@@ -160,6 +191,16 @@ def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     the other; ``out`` the outputs of :func:`output_shapes` the same way. One input vector, one
     constant vector and one output vector keep a call to one pointer each (a ``FunctionBuffer``
     pointer costs about 1 us to set from Python, as much as the arithmetic of a small output).
+
+    Parameters
+    ----------
+    N, nx, nu, nd : int
+        Horizon and the model's numbers of states, inputs and disturbance components.
+
+    Returns
+    -------
+    casadi.Function
+        Named ``pass_N<N>`` (its serialization is its cache key, :mod:`.compiled`).
     """
     n = N * nu
     shapes = _argument_shapes(N, nx, nu, nd)
