@@ -1,17 +1,21 @@
-"""Where one step of the iterated controller spends its CPU time (issue 12), part by part.
+"""Where one step of the iterated controller spends its CPU time (issues 12 and 19), part by part.
 
 Run from the repository root::
 
     .venv/bin/python benchmarks/bench_step_parts.py            # N = 3 and 10, both bounds readings, about 1 min
     .venv/bin/python benchmarks/bench_step_parts.py --quick    # 100 steps, N = 3 only
+    .venv/bin/python benchmarks/bench_step_parts.py --cvxpy    # the same on the cvxpy path
 
-The iterated controller (Algorithm 2 around problem (22), the package's defaults otherwise, rollout
-Jacobians compiled beforehand, BLAS pinned to one thread) flies Sec. 5.1 (``climb_forward_land(0)``, 350
-steps after a 20-step warm-up and ``reset()``). Methods of the package are wrapped with a CPU-time counter
-(``time.process_time``); a wrapped method called inside another is counted in both, so the rows overlap
-(``solve_pass`` holds ``screened``, which holds the QP and Clarabel). Printed: CPU per step, calls per
-step and CPU per call of each part, and the step's total. The wrappers themselves cost about 1 µs a call.
-The script asserts nothing.
+The iterated controller (Algorithm 2 around problem (22), the package's defaults otherwise: the fast route of
+``algorithms/fast.py``; rollout Jacobians and the fast route's functions compiled beforehand, BLAS pinned to
+one thread) flies Sec. 5.1 (``climb_forward_land(0)``, 350 steps after a 20-step warm-up and ``reset()``).
+Methods of the package are wrapped with a CPU-time counter (``time.process_time``); a wrapped method called
+inside another is counted in both, so the rows overlap (``solve_pass`` holds the fast pass's solve, which
+holds the cone solve). Printed: CPU per step, calls per step and CPU per call of each part, the step's total,
+and one pass on the fast route without its cone solve (issue 19's target: <= 100 us at N = 3): the
+linearization, the bounds and ``solve_pass`` of a pass, less the cone solves, per pass. ``--cvxpy`` measures
+the cvxpy path instead (``CONTRACTIVE_MPC_FAST=0``). The wrappers themselves cost about 1 us a call. The
+script asserts nothing.
 """
 
 from __future__ import annotations
@@ -25,29 +29,31 @@ from _report import table
 
 
 def parts():
-    """``(label, class, method name)`` of the wrapped parts, outermost first."""
+    """``(label, owner, attribute name)`` of the wrapped parts, outermost first."""
     from contractive_mpc import IteratedRobustNMPC
-    from contractive_mpc.algorithms import base, plain, tube
-    from contractive_mpc.algorithms.backends import compiled, condensing, inplace, screening
+    from contractive_mpc.algorithms import base, fast, tube
+    from contractive_mpc.algorithms.backends import screening
+    from contractive_mpc.fastpath import conefunction, conesolve, fastpass, passdata
 
     return [
         ("step (IteratedRobustNMPC.solve)", IteratedRobustNMPC, "solve"),
-        ("pass: solve_pass", base.ConvexController, "solve_pass"),
-        ("  screened solve (QP, checks, cone program)", screening.Screened, "solve"),
-        ("    Clarabel, cone program (read, form, solve)", inplace.ClarabelInPlace, "solve"),
-        ("    DAQP, condensed QP (read, form, condense, solve, recover)", condensing.DaqpCondensed, "solve"),
-        ("      read_parameters", compiled.CompiledProblem, "read_parameters"),
-        ("      form_values", compiled.CompiledProblem, "form_values"),
-        ("      write (solution to the Variables)", compiled.CompiledProblem, "write"),
-        ("  set_parameters (Parameters of one pass)", plain.PlainNMPC, "set_parameters"),
+        ("check_inputs", base.ConvexController, "check_inputs"),
         ("linearize (rollout Jacobians)", base.ConvexController, "linearize"),
-        ("bounds J0, J0^Delta", plain.PlainNMPC, "bounds_at"),
-        ("conclude (SolveResult)", base.ConvexController, "conclude"),
+        ("bounds_at (J0, J0^Delta)", tube.TubeRobustNMPC, "bounds_at"),
+        ("  fast route: pass data (terminal weight, pass function)", fast.FastRoute, "data"),
+        ("    pass function call", passdata.PassFunction, "__call__"),
+        ("pass: solve_pass", base.ConvexController, "solve_pass"),
+        ("  fast pass: DAQP on the box QP, cone checks, cone solve", fastpass.FastPass, "solve"),
+        ("    cone solve on the condensed inputs (sequential QP)", conesolve, "solve"),
+        ("      cone function call (per iterate)", conefunction.ConeFunction, "__call__"),
+        ("  cvxpy path: screened solve (QP, checks, Clarabel)", screening.Screened, "solve"),
+        ("conclude (result, applied tube, cvxpy objects)", base.ConvexController, "conclude"),
+        ("  write the cvxpy objects (once a step)", fast.FastRoute, "flush"),
         ("  step_fields (the applied tube, decision 9)", tube.TubeRobustNMPC, "step_fields"),
     ]
 
 
-def measure(N: int, bounds: str, n_steps: int):
+def measure(N: int, bounds: str, n_steps: int, fast: bool = True):
     """CPU seconds and calls per part over one closed loop, and the number of steps."""
     from contractive_mpc import DiscreteModel, IteratedRobustNMPC, Quadcopter
     from contractive_mpc.scenarios import climb_forward_land
@@ -56,7 +62,7 @@ def measure(N: int, bounds: str, n_steps: int):
     cpu, calls = collections.Counter(), collections.Counter()
     wrapped = []
     for label, cls, name in parts():
-        original = cls.__dict__[name]
+        original = cls.__dict__[name] if isinstance(cls, type) else getattr(cls, name)
 
         def counted(*args, _f=original, _label=label, **kwargs):
             start = time.process_time()
@@ -69,6 +75,11 @@ def measure(N: int, bounds: str, n_steps: int):
         setattr(cls, name, counted)
         wrapped.append((cls, name, original))
     try:
+        import os
+
+        from contractive_mpc.algorithms.fast import FAST_ENV
+
+        os.environ[FAST_ENV] = "1" if fast else "0"
         sc = climb_forward_land(0)
         model = DiscreteModel(Quadcopter(), compiled=True)
         ctrl = IteratedRobustNMPC(model, sc.Q, sc.R, horizon=N, wind_bound=sc.wind_bound, bounds=bounds)
@@ -83,9 +94,21 @@ def measure(N: int, bounds: str, n_steps: int):
     return cpu, calls
 
 
+def per_pass(cpu, calls) -> tuple[float, float]:
+    """CPU of one pass without its cone solve (us), and passes per step: linearize, bounds and solve_pass of a pass."""
+    passes = calls["pass: solve_pass"]
+    if not passes:
+        return float("nan"), 0.0
+    linearize = cpu["linearize (rollout Jacobians)"] / max(calls["linearize (rollout Jacobians)"], 1)
+    bounds = cpu["bounds_at (J0, J0^Delta)"] / passes  # the first pass's, and the later passes' (previous_pass)
+    solve = (cpu["pass: solve_pass"] - cpu["    cone solve on the condensed inputs (sequential QP)"]) / passes
+    return (linearize + bounds + solve) * 1e6, passes
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 steps, N = 3 only")
+    parser.add_argument("--cvxpy", action="store_true", help="the cvxpy path (CONTRACTIVE_MPC_FAST=0)")
     args = parser.parse_args()
 
     from contractive_mpc.threads import pin_blas_threads
@@ -96,12 +119,16 @@ def main() -> None:
     n_steps = 100 if args.quick else 350
     for N in (3,) if args.quick else (3, 10):
         for bounds in ("previous_pass", "instant"):
-            cpu, calls = measure(N, bounds, n_steps)
+            cpu, calls = measure(N, bounds, n_steps, fast=not args.cvxpy)
             rows = [[label, f"{cpu[label] / n_steps * 1e3:.3f}", f"{calls[label] / n_steps:.2f}",
                      f"{cpu[label] / calls[label] * 1e6:.0f}" if calls[label] else "-"]
-                    for label, _, _ in parts()]
+                    for label, _, _ in parts() if calls[label]]
+            us, passes = per_pass(cpu, calls)
+            rows.append(["one pass without its cone solve (linearize + bounds + solve_pass - cone solve)",
+                         f"{us * passes / n_steps / 1e3:.3f}", f"{passes / n_steps:.2f}", f"{us:.0f}"])
+            route = "the cvxpy path" if args.cvxpy else "the fast route"
             table(["part", "CPU per step (ms)", "calls per step", "CPU per call (us)"], rows,
-                  f"One iterated step, N = {N}, bounds={bounds!r}, Sec. 5.1, {n_steps} steps")
+                  f"One iterated step on {route}, N = {N}, bounds={bounds!r}, Sec. 5.1, {n_steps} steps")
     print(f"\nTotal benchmark time: {time.perf_counter() - start:.0f} s")
 
 

@@ -50,10 +50,12 @@ class PassOutcome:
     bounds : PassBounds
         The bounds the pass was solved with.
     path : str
-        ``"qp"`` or ``"socp"`` (:attr:`SolveResult.path`).
+        ``"qp"`` (the problem without its cones settled it), ``"socp"`` (the cone solver) or
+        ``"sqp"`` (the fast route's certified cone solve on the condensed inputs, :mod:`.fast`);
+        :attr:`SolveResult.path` is ``"socp"`` when any pass was ``"socp"`` or ``"sqp"``.
     solver : str
         The solver that settled the solve (the QP solver on the ``"qp"`` path of a screened
-        problem, the cone solver on ``"socp"``).
+        problem, the cone solver on ``"socp"``, ``"DAQP-SQP"`` on ``"sqp"``).
     u, x : numpy.ndarray or None
         ``u^r + du*`` and ``x^r + dx*``.
     J : float

@@ -55,6 +55,10 @@ class PlainNMPC(ConvexController):
     """
 
     name = "plain"
+    #: The cone bounds of the class for the fast route of a pass (algorithms/fast.py); defined on each of the
+    #: package's classes itself, so that a subclass of yours takes the cvxpy path.
+    fast_cones = ()
+    fast_max_horizon = 10  # the longest horizon at which the fast route was measured faster (docs/design.md)
 
     # ------------------------------------------------------------------ the problem (14)
     def cost(self) -> cp.Expression:
@@ -223,6 +227,9 @@ class PlainNMPC(ConvexController):
         -------
         PassBounds
         """
+        route = self.fast_route()
+        if route is not None:  # from the pass function's arrays (algorithms/fast.py)
+            return PassBounds(J0=route.data(lin, x_ref, u_ref).J0)
         self._update_terminal(lin)
         return PassBounds(J0=self.nominal_cost(lin, x_ref, u_ref))
 
