@@ -350,7 +350,7 @@ class RemainderBound:
     def tube_widths(self, A, B_d, disturbance_radius) -> np.ndarray:
         """Half-widths of the outer tube along a linearization, with no input deviation.
 
-        The recursion of :func:`contractive_mpc.algorithms.tube.outer_tube`,
+        The recursion of :func:`contractive_mpc.algorithms.tube.outer_tube`::
 
             w_{i+1} = |A_i| w_i + |B_d,i| rho_i + bound((w_i, 0, rho_i)),    w_0 = 0,
 

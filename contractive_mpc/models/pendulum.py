@@ -69,7 +69,7 @@ class Pendulum(Model):
 
     @property
     def state_envelope(self) -> tuple[np.ndarray, np.ndarray]:
-        """Any angle, |omega| <= 10 rad/s."""
+        """Any angle, ``|omega| <= 10`` rad/s."""
         upper = np.array([np.pi, 10.0])
         return -upper, upper
 

@@ -142,7 +142,7 @@ class Quadcopter(Model):
 
     @property
     def state_envelope(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flight envelope: |velocity| <= 3 m/s, |roll|, |pitch| <= 0.5 rad, |rates| <= 2 rad/s.
+        """Flight envelope: ``|velocity| <= 3`` m/s, ``|roll|, |pitch| <= 0.5`` rad, ``|rates| <= 2`` rad/s.
 
         Positions do not enter ``f`` and yaw enters only through sines and cosines, so
         their ranges do not change the Hessian supremum.
