@@ -18,7 +18,12 @@ Usage in a notebook::
     from contractive_mpc import animation
 
     anim = animation.animate_flight(result, max_frames=60)
-    HTML(anim.to_jshtml())
+    HTML(animation.to_html(anim))
+
+:func:`to_html` is matplotlib's ``anim.to_jshtml()`` made self-contained: matplotlib's player loads
+its button icons (Font Awesome) from a CDN, so offline, or on a page that must not reach the
+network, the buttons would be blank and the browser would log a failed request; here the icons are
+text glyphs styled inline, and the page needs nothing from the internet.
 
 The figure is made with :func:`contractive_mpc.plotting.new_figure`, outside ``pyplot``, so the
 notebook shows the animation only, not a stray still of its last frame.
@@ -26,12 +31,14 @@ notebook shows the animation only, not a stray still of its last frame.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 from matplotlib.animation import FuncAnimation
 
 from . import plotting
 
-__all__ = ["ROTOR_ANGLES", "animate_flight", "body_frame", "rotation_matrix"]
+__all__ = ["ROTOR_ANGLES", "animate_flight", "body_frame", "rotation_matrix", "to_html"]
 
 #: Angle of each rotor's arm from the body x-axis towards the body y-axis (rad): rotor 0 front
 #: right, 1 rear right, 2 rear left, 3 front left (see the module docstring).
@@ -104,7 +111,7 @@ def animate_flight(result, *, reference=None, t=None, max_frames: int = 60, arm:
     Each frame draws the vehicle at one sampling instant: the four arms (the front pair in the
     heading color), the body x-axis (heading, forward) and the thrust axis (``-z``, up at
     hover), the path flown up to that instant, and the time. Render it in a notebook with
-    ``IPython.display.HTML(anim.to_jshtml())``, or save it with ``anim.save("flight.gif")``.
+    ``IPython.display.HTML(animation.to_html(anim))``, or save it with ``anim.save("flight.gif")``.
 
     Parameters
     ----------
@@ -133,7 +140,7 @@ def animate_flight(result, *, reference=None, t=None, max_frames: int = 60, arm:
     figsize : tuple of float, optional
         Size (inches) of the new figure when ``ax`` is not given.
     dpi : int, optional
-        Resolution of the rendered frames (``to_jshtml`` embeds one PNG per frame).
+        Resolution of the rendered frames (:func:`to_html` embeds one PNG per frame).
 
     Returns
     -------
@@ -218,3 +225,43 @@ def animate_flight(result, *, reference=None, t=None, max_frames: int = 60, arm:
     anim = FuncAnimation(fig, draw, frames=len(frames), interval=interval, blit=False)
     anim.frame_indices = frames
     return anim
+
+
+# matplotlib's player (matplotlib/_animation_data.py) names its icons with Font Awesome classes and
+# links the stylesheet from a CDN; these glyphs stand in for them (DejaVu and most system fonts have
+# them), in the order of the player's buttons.
+_ICON_GLYPHS = {
+    "fa-minus": "\\2212", "fa-fast-backward": "\\275A\\25C0\\25C0", "fa-step-backward": "\\275A\\25C0",
+    "fa-play": "\\25B6", "fa-pause": "\\275A\\275A", "fa-step-forward": "\\25B6\\275A",
+    "fa-fast-forward": "\\25B6\\25B6\\275A", "fa-plus": "+",
+}
+#: A ``<link>`` to a stylesheet on another host (``http://``, ``https://`` or ``//``).
+_EXTERNAL_LINK = re.compile(r"""<link\b[^>]*\bhref\s*=\s*["']?(?:https?:)?//[^>]*>""", flags=re.IGNORECASE)
+
+
+def _icon_style() -> str:
+    rules = "\n".join(f'.anim-buttons .{cls}::before {{ content: "{glyph}"; }}' for cls, glyph in _ICON_GLYPHS.items())
+    return ("<style>\n.anim-buttons .fa { font-style: normal; display: inline-block; min-width: 1.2em; }\n"
+            ".anim-buttons .fa-flip-horizontal { transform: scaleX(-1); }\n" + rules + "\n</style>")
+
+
+def to_html(anim: FuncAnimation, **kwargs) -> str:
+    """The animation as one self-contained HTML block with play controls, nothing loaded from the network.
+
+    matplotlib's ``anim.to_jshtml(**kwargs)`` without its link to the Font Awesome stylesheet on a
+    CDN (every ``<link>`` to another host is removed), and with an inline style that draws the
+    buttons' icons as text glyphs instead.
+
+    Parameters
+    ----------
+    anim : matplotlib.animation.Animation
+        The animation, for example from :func:`animate_flight`.
+    **kwargs
+        Passed on to ``anim.to_jshtml`` (``fps``, ``embed_frames``, ``default_mode``).
+
+    Returns
+    -------
+    str
+        The HTML; show it in a notebook with ``IPython.display.HTML(to_html(anim))``.
+    """
+    return _icon_style() + _EXTERNAL_LINK.sub("", anim.to_jshtml(**kwargs))

@@ -102,7 +102,8 @@ with plotting.style():
 # frame draws the body at one sampling instant from the attitude $(\phi, \theta, \psi)$ of (43): the
 # four arms (the front pair, rotors 0 and 3, in orange), the body $x$-axis (the heading, where a fixed
 # camera would look) and the thrust axis $-z$. `contractive_mpc.animation.animate_flight` builds a
-# `matplotlib.animation.FuncAnimation`; `to_jshtml()` renders it into the notebook with play controls.
+# `matplotlib.animation.FuncAnimation`; `animation.to_html` renders it into the notebook with play controls
+# (matplotlib's `to_jshtml()` without its icon font from the internet).
 # The arms are drawn larger than the model's $d = 0.24$ m so that the attitude is visible at this scale.
 #
 # Watch the heading arrow during the descent: does it point at the centre of the spiral (the black
@@ -120,7 +121,7 @@ with plotting.style():
             "k+", markersize=10)                    # the centre, on the ground
 anim = animation.animate_flight(result, ax=ax, max_frames=settings.steps(60, 20), title="Sec. 5.2: spiral descent")
 print(f"{len(anim.frame_indices)} frames, one every {np.diff(anim.frame_indices).mean() * scenario.Ts:.1f} s of flight")
-HTML(anim.to_jshtml())
+HTML(animation.to_html(anim))
 
 # %% [markdown]
 # ## The heading

@@ -127,3 +127,23 @@ def test_animation_rejects_bad_arguments():
         animation.animate_flight(_spiral_states(5), max_frames=0)
     with pytest.raises(ValueError, match="times"):
         animation.animate_flight(_spiral_states(5), t=np.arange(4))
+
+
+def test_to_html_needs_nothing_from_the_network():
+    """matplotlib's player links Font Awesome from a CDN; ``to_html`` drops every link to another host
+    and draws each icon the player uses with an inline glyph rule."""
+    import re
+
+    x = np.zeros((6, 12))
+    x[:, 0] = np.arange(6)
+    anim = animation.animate_flight(x, max_frames=3)
+    raw = anim.to_jshtml()
+    html = animation.to_html(anim)
+    external = r"""(?:src|href)\s*=\s*["']?(?:https?:)?//"""
+    assert re.search(external, raw), "matplotlib's player no longer links anything: the test is moot"
+    assert not re.search(external, html)
+    icons = set(re.findall(r'class="fa ([a-z-]+)', raw))
+    assert len(icons) >= 8  # the player's buttons
+    for icon in icons:
+        assert re.search(rf"\.{icon}::before \{{ content: \"[^\"]+\"", html), icon
+    assert html.count("<img") == raw.count("<img") and "anim-buttons" in html
