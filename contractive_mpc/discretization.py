@@ -218,14 +218,17 @@ class DiscreteModel:
 
     @property
     def nx(self) -> int:
+        """Number of states of the model."""
         return self.model.nx
 
     @property
     def nu(self) -> int:
+        """Number of inputs of the model."""
         return self.model.nu
 
     @property
     def nd(self) -> int:
+        """Number of disturbance inputs of the model."""
         return self.model.nd
 
     @property
@@ -285,7 +288,9 @@ class DiscreteModel:
         Parameters
         ----------
         x : array_like, shape (nx,)
+            State at the start of the period.
         u : array_like, shape (nu,)
+            Input held over the period (zero-order hold).
         d : array_like, shape (nd,), optional
             Disturbance held over the period; zero when omitted.
 
@@ -306,8 +311,11 @@ class DiscreteModel:
         Parameters
         ----------
         x0 : array_like, shape (nx,)
+            Initial state.
         u : array_like, shape (N, nu)
+            Input sequence, ``u[i]`` held over period ``i``.
         d : array_like, shape (N, nd), optional
+            Disturbance sequence; zero when omitted.
 
         Returns
         -------
@@ -336,8 +344,11 @@ class DiscreteModel:
         Parameters
         ----------
         x0 : numpy.ndarray, shape (nx,)
+            Initial state.
         u : numpy.ndarray, shape (N, nu)
+            Input sequence.
         d : numpy.ndarray, shape (N, nd)
+            Disturbance sequence.
 
         Returns
         -------
@@ -369,8 +380,11 @@ class DiscreteModel:
         Parameters
         ----------
         x : array_like, shape (N, nx)
+            States of the ``N`` points.
         u : array_like, shape (N, nu)
+            Inputs of the points.
         d : array_like, shape (N, nd)
+            Disturbances of the points.
 
         Returns
         -------
@@ -396,8 +410,11 @@ class DiscreteModel:
         Parameters
         ----------
         x : array_like, shape (K, nx)
+            States of the ``K`` points.
         u : array_like, shape (K, nu)
+            Inputs of the points.
         d : array_like, shape (K, nd)
+            Disturbances of the points.
 
         Returns
         -------

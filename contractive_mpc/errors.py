@@ -58,6 +58,13 @@ class ComparisonInterrupted(KeyboardInterrupt):  # noqa: N818 - it is a Keyboard
     :func:`~contractive_mpc.compare.robustness_sweep` after the finished cases have been
     written (when they have a results folder) and the workers have been stopped.
 
+    Parameters
+    ----------
+    message : str
+        What was stopped and what was kept.
+    comparison, finished, total, out
+        The attributes below.
+
     Attributes
     ----------
     comparison : contractive_mpc.compare.Comparison

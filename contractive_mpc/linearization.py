@@ -393,6 +393,21 @@ class RemainderBound:
         return width
 
     def contains(self, x, u, d) -> bool:
-        """Whether the points ``(x, u, d)`` (rows) lie inside the envelope."""
+        """Whether the points ``(x, u, d)`` (rows) lie inside the envelope.
+
+        Parameters
+        ----------
+        x : array_like, shape (K, nx) or (nx,)
+            States of the points.
+        u : array_like, shape (K, nu) or (nu,)
+            Inputs of the points.
+        d : array_like, shape (K, nd) or (nd,)
+            Disturbances of the points.
+
+        Returns
+        -------
+        bool
+            True if every point lies in the box ``[lower, upper]`` (to 1e-12).
+        """
         z = np.concatenate([np.atleast_2d(x), np.atleast_2d(u), np.atleast_2d(d)], axis=1)
         return bool(np.all((z >= self.lower - 1e-12) & (z <= self.upper + 1e-12)))

@@ -22,5 +22,18 @@ def fast_mode() -> bool:
 
 
 def steps(full: int, fast: int) -> int:
-    """``fast`` closed-loop steps in fast mode, ``full`` otherwise."""
+    """``fast`` closed-loop steps in fast mode, ``full`` otherwise.
+
+    Parameters
+    ----------
+    full : int
+        The length of a run at full length.
+    fast : int
+        The shortened length, used when :func:`fast_mode` is on.
+
+    Returns
+    -------
+    int
+        ``fast`` or ``full``.
+    """
     return fast if fast_mode() else full

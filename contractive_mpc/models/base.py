@@ -78,6 +78,16 @@ class Model(ABC):
         :meth:`equilibrium_state`. Controllers cache one terminal weight per returned
         state, so a subclass should return a few distinct (e.g. rounded) values.
 
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (nx,)
+            The state (typically the last predicted state of a horizon).
+
+        Returns
+        -------
+        numpy.ndarray, shape (nx,)
+            An equilibrium state.
+
         Raises
         ------
         InvalidInputError

@@ -21,13 +21,27 @@ from .base import Model
 
 @dataclass(frozen=True)
 class PendulumParameters:
-    """Physical parameters of the pendulum."""
+    """Physical parameters of the pendulum.
 
-    g: float = 9.81  # gravity, m/s^2
-    length: float = 1.0  # rod length, m
-    mass: float = 1.0  # bob mass, kg
-    damping: float = 0.1  # viscous friction at the pivot, N m s/rad
-    torque_limit: float = 5.0  # |tau| bound, the set U, N m
+    Parameters
+    ----------
+    g : float, optional
+        Gravity, m/s^2 (default 9.81).
+    length : float, optional
+        Rod length, m (default 1.0).
+    mass : float, optional
+        Bob mass, kg (default 1.0).
+    damping : float, optional
+        Viscous friction at the pivot, N m s/rad (default 0.1).
+    torque_limit : float, optional
+        Bound on ``|tau|`` (the set U), N m (default 5.0).
+    """
+
+    g: float = 9.81
+    length: float = 1.0
+    mass: float = 1.0
+    damping: float = 0.1
+    torque_limit: float = 5.0
 
     def __post_init__(self):
         # Physical magnitudes: positive finite reals; the damping may be 0 (no friction).

@@ -44,25 +44,62 @@ class QuadcopterParameters:
 
     Variants go through :func:`dataclasses.replace`, e.g.
     ``replace(QuadcopterParameters(), m=1.2)``.
+
+    Parameters
+    ----------
+    g : float, optional
+        Gravity, m/s^2 (default 9.81).
+    m : float, optional
+        Mass, kg (default 1.0).
+    Ix : float, optional
+        Moment of inertia about body x, N m s^2 (default 8.1e-3).
+    Iy : float, optional
+        Moment of inertia about body y, N m s^2 (default 8.1e-3).
+    Iz : float, optional
+        Moment of inertia about body z, N m s^2 (default 14.2e-3).
+    mu : float, optional
+        Rotor drag coefficient, kg/s (default 1e-5).
+    C : float, optional
+        Dimensionless friction constant (default 3e-4).
+    Ax : float, optional
+        Projected area on the body yz plane, m^2 (default 0.05).
+    Ay : float, optional
+        Projected area on the body xz plane, m^2 (default 0.05).
+    Az : float, optional
+        Projected area on the body xy plane, m^2 (default 0.1).
+    rho : float, optional
+        Air density, kg/m^3 (default 1.2).
+    b : float, optional
+        Thrust coefficient, N s^2 (default 54.2e-6).
+    arm : float, optional
+        Centre-to-rotor distance (the paper's d), m (default 0.24).
+    k : float, optional
+        Rotational friction constant, m^3/s (default 1e-5).
+    A : float, optional
+        Vehicle area, m^2 (default 0.2).
+    Jr : float, optional
+        Rotational inertia of one propeller, N m s^2 (default 104e-6).
+    eps : float, optional
+        Yaw drag factor, N m s^2 (default 1.1e-6).
     """
 
-    g: float = 9.81  # gravity, m/s^2
-    m: float = 1.0  # mass, kg
-    Ix: float = 8.1e-3  # moment of inertia about body x, N m s^2
-    Iy: float = 8.1e-3  # moment of inertia about body y, N m s^2
-    Iz: float = 14.2e-3  # moment of inertia about body z, N m s^2
-    mu: float = 1e-5  # rotor drag coefficient, kg/s
-    C: float = 3e-4  # dimensionless friction constant
-    Ax: float = 0.05  # projected area on the body yz plane, m^2
-    Ay: float = 0.05  # projected area on the body xz plane, m^2
-    Az: float = 0.1  # projected area on the body xy plane, m^2
-    rho: float = 1.2  # air density, kg/m^3
-    b: float = 54.2e-6  # thrust coefficient, N s^2
-    arm: float = 0.24  # centre-to-rotor distance (the paper's d), m
-    k: float = 1e-5  # rotational friction constant, m^3/s
-    A: float = 0.2  # vehicle area, m^2
-    Jr: float = 104e-6  # rotational inertia of one propeller, N m s^2
-    eps: float = 1.1e-6  # yaw drag factor, N m s^2
+    g: float = 9.81
+    m: float = 1.0
+    Ix: float = 8.1e-3
+    Iy: float = 8.1e-3
+    Iz: float = 14.2e-3
+    mu: float = 1e-5
+    C: float = 3e-4
+    Ax: float = 0.05
+    Ay: float = 0.05
+    Az: float = 0.1
+    rho: float = 1.2
+    b: float = 54.2e-6
+    arm: float = 0.24
+    k: float = 1e-5
+    A: float = 0.2
+    Jr: float = 104e-6
+    eps: float = 1.1e-6
 
     def __post_init__(self):
         # Physical magnitudes: finite real numbers, > 0 where hover and control need them (a negative
@@ -127,6 +164,16 @@ class Quadcopter(Model):
         against positions in the wrong directions once the vehicle has turned: at 180
         degrees it rewards flying away. Sec. 5.2 turns the vehicle a full circle.
 
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (12,)
+            The state whose heading ``x[8]`` is used.
+
+        Returns
+        -------
+        numpy.ndarray, shape (12,)
+            Hover at the origin with the rounded heading.
+
         Raises
         ------
         InvalidInputError
@@ -166,7 +213,22 @@ class Quadcopter(Model):
         return np.full(4, self.input_range[1] * self.hover_speed)
 
     def dynamics(self, x, u, d):
-        """Eq. (45) without the rotor-acceleration term (see the module docstring)."""
+        """Eq. (45) without the rotor-acceleration term (see the module docstring).
+
+        Parameters
+        ----------
+        x : casadi.SX, shape (12, 1)
+            State (43): position, body velocities, Euler angles, body rates.
+        u : casadi.SX, shape (4, 1)
+            Rotor speeds (44), rad/s.
+        d : casadi.SX, shape (3, 1)
+            Wind force at the centre of gravity, inertial frame (north, east, up), N.
+
+        Returns
+        -------
+        casadi.SX, shape (12, 1)
+            ``xdot``.
+        """
         P = self.params
         _, _, _, vu, vv, vw, phi, theta, psi, p, q, r = (x[i] for i in range(12))
         O0, O1, O2, O3 = (u[i] for i in range(4))
