@@ -66,7 +66,7 @@ def test_readme_example_runs():
     section = README.split("## API at a glance", 1)[1]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     assert "simulate(ctrl, scenario)" in code
-    code = code.replace("simulate(ctrl, scenario)", "simulate(ctrl, scenario, n_steps=3)")
+    code = re.sub(r"simulate\((\w+), scenario\)", r"simulate(\1, scenario, n_steps=3)", code)
     namespace: dict = {}
     exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102 - our own README
     assert namespace["result"].summary()["n_steps"] == 3
