@@ -94,6 +94,9 @@ html_theme = "sphinx_book_theme"
 html_title = "contractive_mpc: a course on iterated NMPC with tubes and contractive constraints"
 html_extra_path = ["_root"]  # index.html at the site's root, pointing at docs/index.html
 html_static_path = []
+html_favicon = "_static/favicon.svg"  # a page without one makes the browser ask for /favicon.ico (a 404)
+# pydata-sphinx-theme reads the colour mode from this; left empty, a first visit logs a console error
+html_context = {"default_mode": "auto"}
 html_theme_options = {
     "show_toc_level": 2,
     "use_download_button": False,  # each lesson links its notebook and its .py source itself

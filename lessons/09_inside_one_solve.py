@@ -271,6 +271,32 @@ deviation = np.abs(runs["screened"][1].u - runs["cone solver every time"][1].u).
 print(f"largest difference of the applied inputs between the two runs: {deviation:.1e} rad/s")
 
 # %% [markdown]
+# The same two runs drawn: at which instants the cone solver settled a pass of the screened run, and what
+# each step cost with the screening and without it.
+
+# %%
+import matplotlib.pyplot as plt
+
+from contractive_mpc import plotting
+
+with plotting.style():
+    fig, (ax_path, ax_time) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 4.4), height_ratios=[1, 2.2])
+    for q in range(3):
+        t_cone = [run.t[k] for k, r in enumerate(recorder.results)
+                  if len(r.iteration_paths) > q and r.iteration_paths[q] == "socp"]
+        ax_path.plot(t_cone, np.full(len(t_cone), q + 1), "|", markersize=9, color=f"C{q}")
+    ax_path.set_yticks([1, 2, 3], [f"pass {q}" for q in (1, 2, 3)])
+    ax_path.set_ylim(0.5, 3.5)
+    ax_path.set_title("instants at which the cone solver settled a pass (screened run)")
+    for label, (_, r) in runs.items():
+        ax_time.plot(r.t[1:], 1e3 * r.solve_time[1:], linewidth=0.9, label=label)
+    ax_time.set_yscale("log")
+    ax_time.set_xlabel("time $t$ [s]")
+    ax_time.set_ylabel("solve time per step [ms]")
+    ax_time.legend(loc="upper right", frameon=False)
+    plt.show()
+
+# %% [markdown]
 # In this run the first two passes never needed the cone solver: at the first, the bounds are the costs
 # of the warm start, loose under the paper's reading (lesson 6); at the second, the costs of the first
 # pass's sequence on its new linearization (`docs/design.md`, decision 10), still far from the fixed point.
