@@ -8,8 +8,11 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source scripts/setup_venv.sh
 out="${DOCS_BUILD_DIR:-docs/_build}"
-if [ -n "${CONTRACTIVE_MPC_FAST:-}" ]; then mode="fast mode"; else mode="full length"; fi
-echo "scripts/docs.sh: building $out/html, the ten lessons executed at $mode"
+case "${CONTRACTIVE_MPC_FAST:-}" in  # the rule of contractive_mpc/settings.py
+    1|[Tt][Rr][Uu][Ee]|[Yy][Ee][Ss]) mode="in fast mode" ;;
+    *) mode="at full length" ;;
+esac
+echo "scripts/docs.sh: building $out/html, the ten lessons executed $mode"
 # ipykernel logs "Kernel is running over TCP without encryption" each time a lesson's kernel starts (a
 # local kernel on the loopback interface): a line of the kernel's log, not of the build, dropped here.
 # sed keeps sphinx-build's exit status the pipeline's (pipefail).

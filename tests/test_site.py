@@ -73,6 +73,10 @@ def site() -> Path:
         return Path(os.environ[PREBUILT])  # re-running the checks on a site already built by this fixture
     out = Path(tempfile.mkdtemp(prefix="site-"))
     env = {**os.environ, "CONTRACTIVE_MPC_FAST": "1", "DOCS_BUILD_DIR": str(out)}
+    # .venv set up first (a no-op when current), so what pip prints is not taken for the build's output
+    setup = subprocess.run(["bash", "-c", "set -euo pipefail; source scripts/setup_venv.sh"], cwd=REPO,
+                           capture_output=True, text=True)
+    assert setup.returncode == 0, setup.stdout + setup.stderr
     run = subprocess.run(["bash", str(REPO / "scripts" / "docs.sh")], cwd=REPO, env=env, capture_output=True,
                          text=True, timeout=BUILD_TIMEOUT)
     assert run.returncode == 0, f"scripts/docs.sh failed:\n{run.stdout[-3000:]}\n{run.stderr[-6000:]}"
