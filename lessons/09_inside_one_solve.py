@@ -291,9 +291,10 @@ with plotting.style():
     for label, (_, r) in runs.items():
         ax_time.plot(r.t[1:], 1e3 * r.solve_time[1:], linewidth=0.9, label=label)
     ax_time.set_yscale("log")
+    ax_time.set_ylim(top=6 * ax_time.get_ylim()[1])   # room for the legend above the curves
     ax_time.set_xlabel("time $t$ [s]")
     ax_time.set_ylabel("solve time per step [ms]")
-    ax_time.legend(loc="upper right", frameon=False)
+    ax_time.legend(loc="upper center", ncols=2, frameon=False)
     plt.show()
 
 # %% [markdown]
