@@ -21,6 +21,7 @@ sys.path.insert(0, str(DOCS / "_ext"))
 sys.path.insert(0, str(REPO))
 
 import contractive_mpc  # noqa: E402
+from contractive_mpc import settings  # noqa: E402
 
 project = "contractive_mpc"
 author = "the contractive_mpc authors"
@@ -72,7 +73,8 @@ suppress_warnings = ["myst.header"]
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist", "html_image"]
 myst_heading_anchors = 3
 myst_dmath_double_inline = True
-nb_execution_mode = "force"  # every build runs every lesson (fast or full mode decides the length)
+nb_execution_mode = "force"  # a lesson read is a lesson executed (fast or full mode decides the length)
+course_site_fast = settings.fast_mode()  # a change of mode re-reads, hence re-executes, every lesson
 nb_execution_timeout = 1800  # s per cell: the longest full-length cell takes about a minute idle
 nb_execution_raise_on_error = True
 nb_execution_show_tb = True

@@ -35,13 +35,6 @@ README_MARKER = "<!-- the repository's README.md is inserted here by docs/_ext/c
 LESSON_RE = re.compile(r"^lessons/(\d\d_\w+)$")
 # a Markdown link or image target that is a path relative to the README's folder
 _RELATIVE_LINK = re.compile(r"(\]\()(?![a-z][a-z0-9+.-]*:|#|/)([^)\s]+)(\))")
-FAST_ENV = "CONTRACTIVE_MPC_FAST"
-
-
-def _fast_mode() -> bool:
-    from contractive_mpc import settings
-
-    return settings.fast_mode()
 
 
 def rebase_links(markdown: str, prefix: str) -> str:
@@ -99,7 +92,7 @@ def _source_read(app, docname: str, source: list[str]) -> None:
         return
     match = LESSON_RE.match(docname)
     if match and app.env.doc2path(docname).suffix == ".ipynb":
-        source[0] = _with_banner(source[0], match.group(1), _fast_mode())
+        source[0] = _with_banner(source[0], match.group(1), app.config.course_site_fast)
 
 
 # --- references through the public paths ----------------------------------------------------------
@@ -205,6 +198,10 @@ def _copy_mathjax(app, exception) -> None:
 
 
 def setup(app):
+    # The mode the lessons run in (docs/conf.py sets it from CONTRACTIVE_MPC_FAST). A config value that
+    # rebuilds the environment: switching between fast and full length re-executes every lesson, where
+    # an incremental build would keep the pages of the other mode.
+    app.add_config_value("course_site_fast", False, "env", types=(bool,))
     app.connect("source-read", _source_read)
     app.connect("missing-reference", _missing_reference)
     app.connect("env-updated", _env_updated)
