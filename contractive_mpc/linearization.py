@@ -350,7 +350,7 @@ class RemainderBound:
     def tube_widths(self, A, B_d, disturbance_radius) -> np.ndarray:
         """Half-widths of the outer tube along a linearization, with no input deviation.
 
-        The recursion of :func:`contractive_mpc.algorithms.tube.outer_tube`,
+        The recursion of :func:`contractive_mpc.algorithms.tube.outer_tube`::
 
             w_{i+1} = |A_i| w_i + |B_d,i| rho_i + bound((w_i, 0, rho_i)),    w_0 = 0,
 
@@ -393,6 +393,21 @@ class RemainderBound:
         return width
 
     def contains(self, x, u, d) -> bool:
-        """Whether the points ``(x, u, d)`` (rows) lie inside the envelope."""
+        """Whether the points ``(x, u, d)`` (rows) lie inside the envelope.
+
+        Parameters
+        ----------
+        x : array_like, shape (K, nx) or (nx,)
+            States of the points.
+        u : array_like, shape (K, nu) or (nu,)
+            Inputs of the points.
+        d : array_like, shape (K, nd) or (nd,)
+            Disturbances of the points.
+
+        Returns
+        -------
+        bool
+            True if every point lies in the box ``[lower, upper]`` (to 1e-12).
+        """
         z = np.concatenate([np.atleast_2d(x), np.atleast_2d(u), np.atleast_2d(d)], axis=1)
         return bool(np.all((z >= self.lower - 1e-12) & (z <= self.upper + 1e-12)))
