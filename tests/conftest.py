@@ -22,8 +22,8 @@ ROBUST = ("tube", "iterated")
 
 #: The tests left out of the contributors' quick loop (``bash scripts/test.sh --quick``, i.e. ``-m "not slow"``),
 #: as ``file::function`` (every parametrization): each took 3 s or more in a full run with ``--durations=0`` on
-#: the 2-core machine (docs/design.md, "The quick loop for contributors"). Every test marked ``notebook`` is
-#: slow too, and so is every test that requests a fixture of :data:`SLOW_FIXTURES`. The full suite
+#: the 2-core machine (docs/design.md, "The quick loop for contributors"). Every test marked ``notebook`` or
+#: ``site`` is slow too, and so is every test that requests a fixture of :data:`SLOW_FIXTURES`. The full suite
 #: (``bash scripts/test.sh``, ``.ci/run``) runs them all.
 SLOW_TESTS = frozenset({
     "test_algorithms.py::test_J_never_exceeds_J0_at_any_step_eq15",
@@ -102,7 +102,7 @@ SLOW_FIXTURES = {
 
 @pytest.hookimpl(tryfirst=True)  # before ``-m`` deselects: the marks added here must be seen
 def pytest_collection_modifyitems(config, items):
-    """Mark :data:`SLOW_TESTS`, the users of :data:`SLOW_FIXTURES` and the notebook tests ``slow``.
+    """Mark :data:`SLOW_TESTS`, the users of :data:`SLOW_FIXTURES` and the notebook and site tests ``slow``.
 
     Warns about an entry of :data:`SLOW_TESTS` that names no test of a collected file (a renamed test).
     """
@@ -112,7 +112,7 @@ def pytest_collection_modifyitems(config, items):
         seen_files.add(item.path.name)
         seen.add(key)
         heavy = SLOW_FIXTURES.get(item.path.name, set()) & set(getattr(item, "fixturenames", ()))
-        if key in SLOW_TESTS or heavy or item.get_closest_marker("notebook") is not None:
+        if key in SLOW_TESTS or heavy or any(item.get_closest_marker(m) is not None for m in ("notebook", "site")):
             item.add_marker(pytest.mark.slow)
     stale = sorted(k for k in SLOW_TESTS if k.split("::")[0] in seen_files and k not in seen)
     if stale:

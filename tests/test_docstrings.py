@@ -6,7 +6,7 @@ dataclass), with a description.
 
 "Public" is a module's ``__all__``; a class's public methods and properties are checked with it. Each
 object is checked in the file that defines it, one test per file, so a gap names the file to edit.
-Files other work is editing are listed in :data:`KNOWN_GAPS` with what they lack: their test is an
+Files not yet held to the check are listed in :data:`KNOWN_GAPS` with what they lack: their test is an
 expected failure (it shows as XPASS once the gap is closed; then remove the entry).
 """
 
@@ -30,17 +30,9 @@ DOCUMENTED_MODULES = [
     "contractive_mpc.animation", "contractive_mpc.settings", "contractive_mpc.lab",
 ]
 
-#: Parts of the package other work is editing now (path prefixes, relative to the repository), with
-#: the gaps found there: a file under one of them is an expected failure, XPASS once it is complete.
-#: Shrink it as that work lands (compare.py is becoming a package, hence the prefix without ".py").
+#: Parts of the package not yet held to the check (path prefixes, relative to the repository), with
+#: what they lack: a file under one of them is an expected failure, XPASS once it is complete.
 KNOWN_GAPS: dict[str, str] = {
-    "contractive_mpc/algorithms/": "ConstraintGroups: groups; IteratedRobustNMPC.solve: x, x_ref, u_ref, d; "
-                                   "PlainNMPC.compile_memory_mib: horizon; PlainNMPC.warm_start: u_ref; "
-                                   "PlainNMPC.nominal_cost: lin, x_ref, u_ref; Controller.solve, Controller.reset: "
-                                   "no docstring; TubeRobustNMPC.tube: lin; TubeRobustNMPC.worst_case_cost: x, u, "
-                                   "x_ref, u_ref, width",
-    "contractive_mpc/compare": "Comparison.to_csv: folder; ResultStore.finished: case, load_run; ResultStore.add: "
-                               "case, row, run; ResultStore.write_tables: rows",
     "contractive_mpc/grader/": "not documented on the site; not checked yet",
 }
 

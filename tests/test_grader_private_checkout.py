@@ -21,6 +21,9 @@ from pathlib import Path
 
 import pytest
 
+# A clone, a venv and two grader suites: minutes, so out of the contributors' quick loop.
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[1]
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
 #: Set in the clone, so that the clone does not clone again.
