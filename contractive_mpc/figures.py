@@ -31,6 +31,12 @@ Registered figures
 ``fig5_comparison``
     Fig. 5 (Sec. 5.3): position errors of the iterated robust NMPC at N = 3 against plain NMPC
     at N = 3 and at the smallest N that matches its RMS error. Data: :func:`fig5_comparison_data`.
+``sec53_cost``
+    Sec. 5.3's computational claim, which the paper states without a figure: RMS position error
+    against mean CPU time per step of plain NMPC (N = 3-20), Algorithm 2 at N = 3 with 1-3 passes,
+    the tube robust NMPC, IPOPT and Cannon et al., all in one lockstep run
+    (:func:`contractive_mpc.timing.lockstep`), with the per-step counts beside it. Data:
+    :func:`sec53_cost_data`; its CPU times, unlike every other number here, depend on the host.
 
 Closed-loop runs
 ----------------
@@ -63,7 +69,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
-from matplotlib.ticker import MultipleLocator
+from matplotlib.ticker import MultipleLocator, ScalarFormatter
 
 from . import plotting
 from .algorithms import ALGORITHMS, IteratedRobustNMPC, PlainNMPC
@@ -80,7 +86,9 @@ __all__ = [
     "FIGURE_RUNS", "HORIZON", "PAPER_FIGURE", "SEED", "applied_sequences", "clear_cache", "closed_loop",
     "fig1_wind", "fig1_wind_data",
     "fig2_climb", "fig2_climb_data", "fig3_spiral", "fig3_spiral_data", "fig4_spiral", "fig4_spiral_data",
-    "fig5_comparison", "fig5_comparison_data", "fig_data", "heading_error", "precompute", "register", "WARM_START",
+    "fig5_comparison", "fig5_comparison_data", "fig_data", "heading_error", "precompute", "register",
+    "SEC53_IPOPT_HORIZONS", "SEC53_PASSES", "SEC53_PLAIN_HORIZONS", "SEC53_TIMED_FROM", "sec53_cost",
+    "sec53_cost_data", "sec53_cost_figure", "WARM_START",
 ]
 
 Builder = Callable[[Path, bool], list[Path]]
@@ -1052,3 +1060,213 @@ def fig5_comparison(out_dir: Path, fast: bool = False) -> list[Path]:
                                   f"Plain NMPC RMS errors [m] for N = {tried}: {how}.{_fast_note(data)}")
         png = save_figure(fig, out_dir / "fig5_comparison.png")
     return [png, _save_data(out_dir, "fig5_comparison", data)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Sec. 5.3 in CPU time: accuracy against cost, every controller in one lockstep run
+# ---------------------------------------------------------------------------------------------
+
+#: Horizons of plain NMPC in the accuracy-against-cost plot (those of Fig. 5).
+SEC53_PLAIN_HORIZONS = (3, 5, 10, 15, 20)
+#: Passes of Algorithm 2 at N = 3 in that plot ("the iteration loop could have been stopped with fewer
+#: iterations", Sec. 5.3).
+SEC53_PASSES = (1, 2, 3)
+#: Horizons of the IPOPT baseline (the full NLP) in that plot.
+SEC53_IPOPT_HORIZONS = (3, 10)
+#: Steps left out of the CPU statistics: the first solves compile the problems.
+SEC53_TIMED_FROM = 10
+
+
+def _sec53_controllers(scenario) -> list[tuple[str, str, int, int, object]]:
+    """(label, family, N, passes, controller) of every controller of the plot, on one model."""
+    from .algorithms import TubeRobustNMPC
+    from .baselines import CannonTubeNMPC, IpoptNMPC
+
+    model = DiscreteModel(Quadcopter())
+    Q, R, b = scenario.Q, scenario.R, scenario.wind_bound
+    # Every controller with its default solvers, the ones a user gets: the package's controllers then
+    # take the fast route where it applies (docs/design.md, decision 17); SOLVER/QP_SOLVER of the other
+    # figures would put plain NMPC on the cvxpy path.
+    rows = [(f"plain NMPC, N = {N}", "plain", N, 1, PlainNMPC(model, Q, R, horizon=N))
+            for N in SEC53_PLAIN_HORIZONS]
+    rows += [(f"iterated, N = {HORIZON}, {q} pass{'es' if q > 1 else ''}", "iterated", HORIZON, q,
+              IteratedRobustNMPC(model, Q, R, horizon=HORIZON, wind_bound=b, max_iterations=q))
+             for q in SEC53_PASSES]
+    rows.append((f"tube robust, N = {HORIZON}", "tube", HORIZON, 1,
+                 TubeRobustNMPC(model, Q, R, horizon=HORIZON, wind_bound=b)))
+    rows += [(f"IPOPT (full NLP), N = {N}", "ipopt", N, 0, IpoptNMPC(model, Q, R, horizon=N))
+             for N in SEC53_IPOPT_HORIZONS]
+    rows.append((f"Cannon et al., N = {HORIZON}", "cannon", HORIZON, 10,
+                 CannonTubeNMPC(model, Q, R, horizon=HORIZON, wind_bound=b)))
+    return rows
+
+
+def sec53_cost_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np.ndarray]:
+    """Sec. 5.3's computational claim measured: RMS position error against CPU time per step.
+
+    Flies Sec. 5.1 (``climb_forward_land(seed)``) with plain NMPC (14) at N = 3, 5, 10, 15, 20, the
+    iterated robust NMPC (Algorithm 2) at N = 3 with at most 1, 2 and 3 passes, the tube robust
+    NMPC at N = 3, the full NLP by IPOPT at N = 3 and 10 (``baselines/ipopt.py``) and Cannon et
+    al.'s tube NMPC at N = 3 (``baselines/cannon.py``), all in one :func:`contractive_mpc.timing.lockstep`
+    run (one step of each in turn, process CPU time, one BLAS thread). The CPU statistics leave out
+    the first :data:`SEC53_TIMED_FROM` steps. Unlike every other figure's data, the CPU times change
+    from run to run and from machine to machine; the RMS errors and the counts do not.
+
+    Parameters
+    ----------
+    seed : int, optional
+        Wind seed, default 0.
+    fast : bool, optional
+        :data:`FAST_STEPS` steps only; default :func:`contractive_mpc.settings.fast_mode`.
+
+    Returns
+    -------
+    dict
+        Per controller (C of them, in the order above): ``labels``, ``family`` ("plain",
+        "iterated", "tube", "ipopt", "cannon"), ``horizons``, ``max_passes`` (0 for IPOPT), ``rms``
+        (m), ``cpu_ms`` (C, K) per step, ``cpu_mean_ms``, ``cpu_median_ms``, ``cpu_p90_ms`` (steps
+        :data:`SEC53_TIMED_FROM`+), and per step on average over all K steps: ``iterations``
+        (passes; IPOPT's Newton iterations), ``linearizations`` (rollouts linearized), ``stages``
+        (stage Jacobians), ``qp``, ``sqp``, ``socp`` (passes settled by each route), and
+        ``fallbacks`` (count); ``matching_horizon`` (the smallest plain N whose RMS is within
+        ``compare.EQUAL_ACCURACY_TOLERANCE`` of the iterated N = 3 with 3 passes, 0 when none);
+        ``cost_ratio_plain`` (mean CPU of that iterated step over plain NMPC's at the matching N),
+        ``cost_ratio_ipopt`` (IPOPT N = 3 over the iterated step); ``seed``, ``n_steps``,
+        ``timed_from``, ``fast``, ``scenario``, ``caption``.
+    """
+    from .timing import lockstep
+
+    fast = _fast(fast)
+    scenario = _scenario("climb_forward_land", seed)
+    n_steps = min(FAST_STEPS, scenario.n_steps) if fast else scenario.n_steps
+    rows = _sec53_controllers(scenario)
+    log = lockstep({label: c for label, _, _, _, c in rows}, scenario, n_steps)
+    labels = [label for label, *_ in rows]
+    cpu = 1e3 * np.stack([log[label]["cpu"] for label in labels])
+    timed = cpu[:, SEC53_TIMED_FROM:]
+
+    def mean_of(field):
+        return np.array([float(np.mean(log[label][field])) for label in labels])
+
+    rms = np.array([float(log[label]["rms"]) for label in labels])
+    family = [f for _, f, *_ in rows]
+    horizons = np.array([N for _, _, N, _, _ in rows])
+    passes = np.array([q for _, _, _, q, _ in rows])
+    reference = labels.index(f"iterated, N = {HORIZON}, {max(SEC53_PASSES)} passes")
+    plain = [i for i, f in enumerate(family) if f == "plain" and horizons[i] > HORIZON]
+    good = [i for i in plain if rms[i] <= rms[reference] * (1.0 + EQUAL_ACCURACY_TOLERANCE)]
+    match = good[0] if good else None
+    mean_ms = timed.mean(axis=1)
+    ipopt3 = labels.index(f"IPOPT (full NLP), N = {HORIZON}")
+    ratio_plain = float(mean_ms[reference] / mean_ms[match]) if match is not None else float("nan")
+    ratio_ipopt = float(mean_ms[ipopt3] / mean_ms[reference])
+    listing = "; ".join(f"{label}: RMS {r:.3f} m, {m:.2f} ms" for label, r, m in zip(labels, rms, mean_ms, strict=True))
+    verdict = (f"plain NMPC first matches at N = {horizons[match]}; the iterated N = {HORIZON} step costs "
+               f"{ratio_plain:.2f} times its mean CPU" if match is not None else "no plain horizon matches")
+    caption = (f"Sec. 5.3 in CPU time: Sec. 5.1, seed {scenario.seed}, {n_steps} steps, all controllers in one "
+               f"lockstep run (process CPU per step, one BLAS thread, means over steps {SEC53_TIMED_FROM}+). "
+               f"{listing}. {verdict}; IPOPT at N = {HORIZON} costs {ratio_ipopt:.1f} times the iterated step. "
+               + scenario.caption())
+    return {
+        "labels": np.array(labels),
+        "family": np.array(family),
+        "horizons": horizons,
+        "max_passes": passes,
+        "rms": rms,
+        "cpu_ms": cpu,
+        "cpu_mean_ms": mean_ms,
+        "cpu_median_ms": np.median(timed, axis=1),
+        "cpu_p90_ms": np.percentile(timed, 90, axis=1),
+        **{field: mean_of(field) for field in ("iterations", "linearizations", "stages", "qp", "sqp", "socp")},
+        "fallbacks": np.array([int(log[label]["fallbacks"]) for label in labels]),
+        "matching_horizon": np.array(horizons[match] if match is not None else 0),
+        "cost_ratio_plain": np.array(ratio_plain),
+        "cost_ratio_ipopt": np.array(ratio_ipopt),
+        "match_tolerance": np.array(EQUAL_ACCURACY_TOLERANCE),
+        "seed": np.array(scenario.seed),
+        "Ts": np.array(scenario.Ts),
+        "n_steps": np.array(n_steps),
+        "timed_from": np.array(SEC53_TIMED_FROM),
+        "fast": np.array(fast),
+        "scenario": np.array(scenario.name),
+        "warm_start": np.array(WARM_START),
+        "bounds": np.array(BOUNDS),
+        "caption": np.array(caption),
+    }
+
+
+_SEC53_MARKERS = {"plain": "o", "iterated": "s", "tube": "^", "ipopt": "D", "cannon": "v"}
+_SEC53_LABEL_OFFSETS = {"plain": (6, 3, "left"), "iterated": (4, -12, "left"), "tube": (0, 7, "center"),
+                        "ipopt": (6, 3, "left"), "cannon": (-4, -13, "right")}
+
+
+def sec53_cost_figure(data):
+    """The accuracy-against-cost figure of :func:`sec53_cost_data`'s ``data`` (a matplotlib Figure).
+
+    Left: RMS position error against mean CPU time per step, both logarithmic, plain NMPC's horizons
+    and Algorithm 2's passes joined by lines. Right: what each step computes, counted (no machine
+    changes it): stage Jacobians, QP solves and cone solves per step, and IPOPT's iterations.
+    """
+    labels, family = [str(s) for s in data["labels"]], [str(s) for s in data["family"]]
+    rms, mean_ms = np.asarray(data["rms"]), np.asarray(data["cpu_mean_ms"])
+    colors = {"plain": plotting.algorithm_style("plain")["color"],
+              "iterated": plotting.algorithm_style("iterated")["color"],
+              "tube": "#7f7f7f", "ipopt": "#9467bd", "cannon": "#8c564b"}
+    with plotting.style():
+        fig, (ax, bx) = plotting.new_figure(ncols=2, figsize=(13, 5.2))
+        for fam in ("plain", "iterated"):
+            idx = [i for i, f in enumerate(family) if f == fam]
+            ax.plot(mean_ms[idx], rms[idx], color=colors[fam], linewidth=1.2, alpha=0.6, zorder=1)
+        for i, (label, fam) in enumerate(zip(labels, family, strict=True)):
+            ax.scatter(mean_ms[i], rms[i], marker=_SEC53_MARKERS[fam], s=55, color=colors[fam], zorder=2,
+                       edgecolor="white", linewidth=0.6)
+            short = (label.replace("plain NMPC, ", "").replace("iterated, N = 3, ", "")
+                     .replace("IPOPT (full NLP), ", "IPOPT "))
+            dx, dy, ha = _SEC53_LABEL_OFFSETS[fam]   # the N = 3 points of three families nearly coincide
+            ax.annotate(short, (mean_ms[i], rms[i]), xytext=(dx, dy), textcoords="offset points", fontsize=8,
+                        color=colors[fam], ha=ha)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.margins(x=0.12, y=0.1)
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_minor_formatter(ScalarFormatter())
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.set_xlabel(f"mean CPU time per step [ms] (steps {int(data['timed_from'])}+, one lockstep run)")
+        ax.set_ylabel("RMS position error [m]")
+        handles = [ax.scatter([], [], marker=_SEC53_MARKERS[f], color=colors[f], label=name) for f, name in (
+            ("plain", "plain NMPC (14), N = 3-20"), ("iterated", "iterated robust NMPC, N = 3, 1-3 passes"),
+            ("tube", "tube robust NMPC, N = 3"), ("ipopt", "IPOPT, full NLP"), ("cannon", "Cannon et al., N = 3"))]
+        ax.legend(handles=handles, loc="lower left", fontsize=8, frameon=False)
+        ax.set_title("accuracy against CPU time per step")
+        y = np.arange(len(labels))
+        counts = (("stages", "stage Jacobians"), ("qp", "QP solves"),
+                  ("cone", "cone solves (sqp + socp)"), ("iterations", "IPOPT iterations"))
+        cone = np.asarray(data["sqp"]) + np.asarray(data["socp"])
+        height = 0.2
+        for j, (key, name) in enumerate(counts):
+            values = cone if key == "cone" else np.asarray(data[key], dtype=float)
+            if key == "iterations":
+                values = np.where(np.array(family) == "ipopt", values, 0.0)
+            bx.barh(y + (j - 1.5) * height, values, height=height, label=name)
+        bx.set_yticks(y, [label.replace("IPOPT (full NLP)", "IPOPT") for label in labels], fontsize=8)
+        bx.invert_yaxis()
+        bx.set_xlabel("per step, mean over the run")
+        bx.legend(loc="lower right", fontsize=8, frameon=False)
+        bx.set_title("what a step computes (counted)")
+        match = int(data["matching_horizon"])
+        how = (f"Plain NMPC matches the iterated N = 3 (3 passes) from N = {match}; that iterated step costs "
+               f"{float(data['cost_ratio_plain']):.2f}x plain N = {match}'s mean CPU, IPOPT N = 3 "
+               f"{float(data['cost_ratio_ipopt']):.1f}x the iterated step." if match else "No plain N matches.")
+        plotting.add_caption(fig, f"Sec. 5.1, seed {int(data['seed'])}, {int(data['n_steps'])} steps, warm start "
+                                  f"'{data['warm_start']}', process CPU time (host-dependent; the counts are not). "
+                                  f"{how}{_fast_note(data)}", width=150)
+    return fig
+
+
+@register("sec53_cost", paper="Sec. 5.3", data=sec53_cost_data)
+def sec53_cost(out_dir: Path, fast: bool = False) -> list[Path]:
+    """Sec. 5.3's computation claim: RMS error against CPU per step, every controller in one run."""
+    out_dir = Path(out_dir)
+    data = sec53_cost_data(fast=bool(fast) or fast_mode())
+    png = save_figure(sec53_cost_figure(data), out_dir / "sec53_cost.png")
+    return [png, _save_data(out_dir, "sec53_cost", data)]

@@ -85,15 +85,17 @@ CLOSED_LOOP_FIGURES = ("fig2_climb", "fig3_spiral", "fig4_spiral", "fig5_compari
 
 
 def test_every_figure_of_the_paper_is_registered_in_order():
-    assert list(figures.FIGURES) == ["fig1_wind", *CLOSED_LOOP_FIGURES]
-    assert [figures.PAPER_FIGURE[n] for n in figures.FIGURES] == [f"Fig. {i}" for i in range(1, 6)]
-    assert set(figures.FIGURE_RUNS) == set(CLOSED_LOOP_FIGURES)  # fig1 needs no simulation
+    assert list(figures.FIGURES) == ["fig1_wind", *CLOSED_LOOP_FIGURES, "sec53_cost"]
+    assert [figures.PAPER_FIGURE[n] for n in figures.FIGURES] == [f"Fig. {i}" for i in range(1, 6)] + ["Sec. 5.3"]
+    # fig1 needs no simulation; sec53_cost flies its own lockstep run (contractive_mpc.timing), not cached runs
+    assert set(figures.FIGURE_RUNS) == set(CLOSED_LOOP_FIGURES)
 
 
 def test_cli_lists_every_figure():
     proc = _run_cli("--list")
     assert proc.returncode == 0, proc.stderr
-    assert [line.split("\t")[0] for line in proc.stdout.splitlines()] == ["fig1_wind", *CLOSED_LOOP_FIGURES]
+    assert [line.split("\t")[0] for line in proc.stdout.splitlines()] == ["fig1_wind", *CLOSED_LOOP_FIGURES,
+                                                                          "sec53_cost"]
 
 
 def test_heading_error_is_the_angle_to_the_centre():
@@ -177,6 +179,74 @@ def test_fast_builders_write_every_png_and_the_data(tmp_path):
             assert set(saved.files) == set(data)
             for key in data:
                 np.testing.assert_array_equal(saved[key], data[key], err_msg=f"{name}: {key}")
+
+
+# ---------------------------------------------------------------- Sec. 5.3: accuracy against cost
+@pytest.fixture(scope="module")
+def sec53(tmp_path_factory):
+    """The sec53_cost figure built in fast mode (60 steps): its files and its saved data."""
+    out = tmp_path_factory.mktemp("sec53")
+    paths = figures.FIGURES["sec53_cost"](out, True)
+    with np.load(paths[-1], allow_pickle=False) as saved:
+        data = {key: saved[key] for key in saved.files}
+    return out, paths, data
+
+
+def _row(data, label: str) -> int:
+    return [str(s) for s in data["labels"]].index(label)
+
+
+def test_sec53_builder_writes_the_png_and_every_controller(sec53):
+    out, paths, data = sec53
+    assert paths == [out / "sec53_cost.png", out / "data" / "sec53_cost.npz"]
+    assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    fam = [str(f) for f in data["family"]]
+    assert [int(N) for N, f in zip(data["horizons"], fam, strict=True) if f == "plain"] == [3, 5, 10, 15, 20]
+    assert [int(q) for q, f in zip(data["max_passes"], fam, strict=True) if f == "iterated"] == [1, 2, 3]
+    assert [int(N) for N, f in zip(data["horizons"], fam, strict=True) if f == "ipopt"] == [3, 10]
+    assert fam.count("tube") == 1 and fam.count("cannon") == 1
+    assert data["cpu_ms"].shape == (len(fam), figures.FAST_STEPS) and bool(data["fast"])
+    assert np.all(data["cpu_ms"] > 0) and np.all(data["fallbacks"] == 0)
+    timed = data["cpu_ms"][:, figures.SEC53_TIMED_FROM:]
+    np.testing.assert_allclose(data["cpu_mean_ms"], timed.mean(axis=1))
+
+
+def test_sec53_counts_are_what_each_algorithm_computes(sec53):
+    # Counted, not timed. Plain NMPC (14): one rollout of N stages and one QP per step. Algorithm 2: one
+    # rollout per pass plus the one of the reported tube (decision 9), at most max_iterations passes, each a
+    # QP or a cone solve. IPOPT linearizes no rollout of the model (its Jacobians are CasADi's, inside the NLP).
+    _, _, d = sec53
+    for i, f in enumerate(str(f) for f in d["family"]):
+        routes = d["qp"][i] + d["sqp"][i] + d["socp"][i]
+        if f == "plain":
+            assert d["linearizations"][i] == 1 and d["stages"][i] == d["horizons"][i] and d["qp"][i] == 1
+        elif f in ("iterated", "tube"):
+            assert d["linearizations"][i] == pytest.approx(d["iterations"][i] + 1, abs=1e-12)
+            assert d["stages"][i] == pytest.approx(d["horizons"][i] * d["linearizations"][i], abs=1e-12)
+            assert 1 <= d["iterations"][i] <= d["max_passes"][i]
+            assert routes == pytest.approx(d["iterations"][i], abs=1e-12)
+        elif f == "ipopt":
+            assert d["linearizations"][i] == 0 and routes == 0 and d["iterations"][i] >= 1
+    # A second pass is always taken (J0 of the warm start (16) is far above J, the stopping rule never
+    # fires at the first); measured 2.00 and 3.00 passes per step in fast mode and over 400 steps.
+    for q in (2, 3):
+        assert d["iterations"][_row(d, f"iterated, N = 3, {q} passes")] >= q - 0.1
+    # Cannon et al.'s tube cones bind at every solve: no pass is settled by the QP (measured 0 of 4 per step).
+    assert d["qp"][_row(d, "Cannon et al., N = 3")] == 0
+
+
+def test_sec53_accuracy_half_of_the_claim(sec53):
+    # Fast mode (60 steps) measured RMS: plain 1.026, 0.777, 0.333, 0.127 m at N = 3, 5, 10, 15; iterated N = 3
+    # 1.026 (1 pass), 0.251 (2), 0.257 (3). The margins hold on the whole maneuver too (figures/README.md).
+    _, _, d = sec53
+    plain = [float(d["rms"][_row(d, f"plain NMPC, N = {N}")]) for N in (3, 5, 10, 15)]
+    assert all(a > 1.2 * b for a, b in zip(plain, plain[1:], strict=False))   # a longer horizon helps plain NMPC
+    one, three = (float(d["rms"][_row(d, f"iterated, N = 3, {q}")]) for q in ("1 pass", "3 passes"))
+    # One pass of Algorithm 2 is plain NMPC's solve plus constraints that do not bind there ((15) never binds
+    # at a first pass): the same accuracy; the later passes are what gains the factor.
+    assert one == pytest.approx(plain[0], rel=0.05)
+    assert three <= 0.35 * plain[0]
+    assert int(d["matching_horizon"]) in (10, 15, 20) and plain[1] > three
 
 
 def test_plot_helpers_take_a_result_or_arrays():
