@@ -69,7 +69,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
-from matplotlib.ticker import MultipleLocator, ScalarFormatter
+from matplotlib.ticker import FixedLocator, MultipleLocator, NullFormatter, ScalarFormatter
 
 from . import plotting
 from .algorithms import ALGORITHMS, IteratedRobustNMPC, PlainNMPC
@@ -1196,7 +1196,7 @@ def sec53_cost_data(seed: int = SEED, fast: bool | None = None) -> dict[str, np.
 
 
 _SEC53_MARKERS = {"plain": "o", "iterated": "s", "tube": "^", "ipopt": "D", "cannon": "v"}
-_SEC53_LABEL_OFFSETS = {"plain": (6, 3, "left"), "iterated": (4, -12, "left"), "tube": (0, 7, "center"),
+_SEC53_LABEL_OFFSETS = {"plain": (-7, -3, "right"), "iterated": (0, 8, "center"), "tube": (6, -12, "left"),
                         "ipopt": (6, 3, "left"), "cannon": (-4, -13, "right")}
 
 
@@ -1228,9 +1228,11 @@ def sec53_cost_figure(data):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.margins(x=0.12, y=0.1)
-        ax.yaxis.set_major_formatter(ScalarFormatter())
-        ax.yaxis.set_minor_formatter(ScalarFormatter())
-        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_major_locator(FixedLocator([0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0]))
+        ax.xaxis.set_major_locator(FixedLocator([0.2, 0.5, 1, 2, 5, 10, 20, 50, 100]))
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_formatter(ScalarFormatter())
+            axis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(f"mean CPU time per step [ms] (steps {int(data['timed_from'])}+, one lockstep run)")
         ax.set_ylabel("RMS position error [m]")
         handles = [ax.scatter([], [], marker=_SEC53_MARKERS[f], color=colors[f], label=name) for f, name in (
