@@ -158,108 +158,102 @@ print("smallest matching horizon of plain NMPC:", match["peer_N"])
 #
 # ## The cost per step, measured in lockstep
 #
-# To compare computation fairly, every controller must see the same machine: `lockstep` below flies
-# several closed loops of the same scenario *side by side*, one step of each in turn, and times each
-# `solve` with `time.process_time` (the CPU time of this process, which a loaded machine inflates much less
-# than the wall time). What a controller computes once per maneuver is done before the clock starts: the
-# terminal weights of every heading (`precompute`) and the compiled rollout Jacobians of each horizon
-# (`model.compile_rollouts`, `docs/design.md`, decision 13; otherwise a first run compiles them in a
-# background thread whose CPU time would be charged to the steps). The loop is that of `simulate`: the
-# disturbance estimate is the last measured wind (footnote 1).
+# To compare computation fairly, every controller must see the same machine: `contractive_mpc.timing.lockstep`
+# flies several closed loops of the same scenario *side by side*, one step of each in turn (the order rotated
+# every step), and times each `solve` with `time.process_time` (the CPU time of this process, which a loaded
+# machine inflates much less than the wall time) under one BLAS thread. What a controller computes once per
+# maneuver is done before the clock starts: the terminal weights of every heading (`precompute`) and the
+# compiled rollout Jacobians of each horizon (`model.compile_rollouts`, `docs/design.md`, decision 13;
+# otherwise a first run compiles them in a background thread whose CPU time would be charged to the steps).
+# The loop is that of `simulate`: the disturbance estimate is the last measured wind (footnote 1). Beside
+# the time it counts what no machine changes: the rollouts linearized (and their stage Jacobians), the passes
+# by the route that settled them (`"qp"`: the QP without the cone constraints; `"sqp"`: the cone program on
+# the condensed inputs by the certified sequential QP; `"socp"`: Clarabel), and IPOPT's iterations.
+# Its loop is short; read it in `contractive_mpc/timing.py`.
 #
-# Besides plain NMPC at $N = 3$ and at the matching $N = 15$, it flies the robust tube NMPC of Cannon et al.
+# `figures.sec53_cost_data` flies everything Sec. 5.3 talks about in one such run: plain NMPC at
+# $N = 3, 5, 10, 15, 20$; the iterated controller at $N = 3$ stopped after 1, 2 or 3 passes (the paper: "the
+# iteration loop could have been stopped with fewer iterations"); the tube robust NMPC; the full NLP by IPOPT
+# at $N = 3$ and $10$ (`contractive_mpc.baselines.IpoptNMPC`); and the robust tube NMPC of Cannon et al.
 # (reference [24] of the paper, `contractive_mpc.baselines.CannonTubeNMPC`), which Sec. 5.3 finds "three or
 # four times" more expensive than the iterated controller. Its module docstring lists what is implemented
 # and what is simplified (box tubes with a pre-stabilizing feedback, a cone per state and stage for the
-# linearization error, no terminal set, $N \le 4$).
+# linearization error, no terminal set, $N \le 4$). Every controller runs with its default solvers, the ones
+# a user gets. The CPU statistics leave out the first 10 steps (the first solves compile the problems).
 
 # %%
-import time
+from contractive_mpc import figures
 
-from contractive_mpc.baselines import CannonTubeNMPC
-
-
-def lockstep(controllers, scenario, n_steps):
-    """Fly the controllers side by side, one step of each in turn; per controller: CPU ms per step
-    (step 0 left out: it compiles the problem), RMS position error [m], passes per instant, and the share
-    of the passes the QP settled (lesson 9: no cone constraint binds, the cone solver is not called)."""
-    Ts, horizons = scenario.Ts, {c.horizon for c in controllers.values()}
-    x_ref_all, _ = scenario.reference(Ts * np.arange(n_steps + max(horizons) + 1))
-    try:
-        model.compile_rollouts(sorted(horizons))
-    except cm.ContractiveMPCError as err:   # no compiler here: the virtual machine is timed instead
-        print("rollouts not compiled:", err)
-    for c in controllers.values():
-        c.precompute(x_ref_all)
-        c.reset()
-    x = {name: np.array(scenario.x0, dtype=float) for name in controllers}
-    log = {name: {"cpu": [], "error": [], "passes": [], "paths": [], "fallbacks": 0} for name in controllers}
-    for k in range(n_steps):
-        for name, c in controllers.items():
-            N = c.horizon
-            x_ref, u_ref = scenario.reference(k * Ts + Ts * np.arange(N + 1))   # the times exactly as simulate's
-            d = np.zeros((N, 3)) if k == 0 else np.tile(scenario.wind[k - 1], (N, 1))
-            start = time.process_time()
-            res = c.solve(x[name].copy(), x_ref, u_ref[:N], d)
-            log[name]["cpu"].append(time.process_time() - start)
-            log[name]["error"].append(np.linalg.norm(x[name][:3] - x_ref[0, :3]))
-            log[name]["passes"].append(res.iterations)
-            log[name]["fallbacks"] += bool(res.fallback)
-            log[name]["paths"].extend(res.iteration_paths or (res.path,))   # "qp", "sqp" or "socp", per pass
-            x[name] = model.step(x[name], res.u[0], scenario.wind[k])
-    return {name: {"cpu_ms": 1e3 * np.median(entry["cpu"][1:]), "rms": np.sqrt(np.mean(np.square(entry["error"]))),
-                   "passes": np.mean(entry["passes"]), "qp_share": np.mean(np.array(entry["paths"]) == "qp"),
-                   "fallbacks": entry["fallbacks"]}
-            for name, entry in log.items()}
-
-
-lock_steps = settings.steps(scenario.n_steps, 40)   # 40 s, or the first 4 s in fast mode
-timed = lockstep({"iterated robust NMPC, N = 3": cm.IteratedRobustNMPC(model, Q, R, horizon=3, wind_bound=b),
-                  "Cannon et al., N = 3": CannonTubeNMPC(model, Q, R, horizon=3, wind_bound=b),
-                  "plain NMPC (14), N = 3": cm.PlainNMPC(model, Q, R, horizon=3),
-                  "plain NMPC (14), N = 15": cm.PlainNMPC(model, Q, R, horizon=15)}, scenario, lock_steps)
-reference_ms = timed["iterated robust NMPC, N = 3"]["cpu_ms"]
-print(f"{lock_steps} steps in lockstep, CPU time per step (median)")
-print(f"{'controller':<28} {'RMS |p|':>8} {'fallbacks':>9} {'passes':>7} {'settled by the QP':>18} {'CPU per step':>13} {'ratio':>6}")
-for name, row in timed.items():
-    print(f"{name:<28} {row['rms']:8.3f} {row['fallbacks']:9d} {row['passes']:7.2f} {row['qp_share']:18.0%} "
-          f"{row['cpu_ms']:10.2f} ms {row['cpu_ms'] / reference_ms:6.2f}")
+sec53 = figures.sec53_cost_data()      # 400 steps, or the first 60 in fast mode
+labels = [str(s) for s in sec53["labels"]]
+reference = labels.index("iterated, N = 3, 3 passes")
+print(f"{int(sec53['n_steps'])} steps in lockstep; CPU ms per step over steps {int(sec53['timed_from'])}+; "
+      "counts per step (means)")
+print(f"{'controller':<28} {'RMS |p|':>8} {'mean':>7} {'median':>7} {'p90':>7} {'ratio':>6} "
+      f"{'rollouts':>8} {'stages':>6} {'qp':>5} {'sqp':>5} {'socp':>5} {'iter.':>6}")
+for i, label in enumerate(labels):
+    print(f"{label:<28} {sec53['rms'][i]:8.3f} {sec53['cpu_mean_ms'][i]:7.2f} {sec53['cpu_median_ms'][i]:7.2f} "
+          f"{sec53['cpu_p90_ms'][i]:7.2f} {sec53['cpu_mean_ms'][i] / sec53['cpu_mean_ms'][reference]:6.2f} "
+          f"{sec53['linearizations'][i]:8.2f} {sec53['stages'][i]:6.1f} {sec53['qp'][i]:5.2f} {sec53['sqp'][i]:5.2f} "
+          f"{sec53['socp'][i]:5.2f} {sec53['iterations'][i]:6.2f}")
+print(f"\nplain NMPC matches the iterated N = 3 from N = {int(sec53['matching_horizon'])}; the iterated step costs "
+      f"{float(sec53['cost_ratio_plain']):.2f} x its mean CPU; IPOPT at N = 3 costs {float(sec53['cost_ratio_ipopt']):.1f} x "
+      "the iterated step")
+display(figures.sec53_cost_figure(sec53))
 
 # %% [markdown]
-# Measured on the whole maneuver (400 steps, 2-core machine shared with other jobs and busy, load 7-10; the
-# ratios, not the milliseconds, are what carries over to another machine). The package solves each pass of
-# its own controllers on the fast route (`docs/design.md`, decision 17: one compiled function for a pass's
-# condensed data, DAQP on 12 variables, the cone program by a certified sequential QP); the cvxpy path it
-# replaced is the row with `CONTRACTIVE_MPC_FAST=0`. Plain NMPC at $N = 15$ is above the route's horizon and
-# takes the cvxpy path (the faster one there). The table comes from `lockstep` above flown with three more
-# controllers side by side (the cvxpy path, `bounds="instant"`, IPOPT), means beside medians:
+# "ratio" is the mean CPU per step over the iterated controller's at $N = 3$ with 3 passes (the paper's
+# controller); "iter." is the passes per step for the package's controllers and the Newton iterations for
+# IPOPT. Measured on the whole maneuver (400 steps; a 2-core host shared with other jobs, load 3-5; the
+# ratios, not the milliseconds, are what carries over to another machine; `figures/sec53_cost.png` is this
+# run):
 #
-# | controller | N | RMS error | passes per instant | passes by route | CPU ms per step, median | mean | mean, ratio to the iterated N = 3 |
-# |---|---:|---:|---:|---|---:|---:|---:|
-# | iterated robust NMPC (Algorithm 2) | 3 | 0.236 m | 3.00 | qp 81 %, sqp 19 % | 2.44 | 2.59 | 1 |
-# | the same on the cvxpy path | 3 | 0.236 m | 3.00 | qp 81 %, socp 19 % | 6.58 | 6.28 | 2.43 |
-# | iterated, `bounds="instant"` | 3 | 0.244 m | 3.00 | qp 100 % | 2.08 | 2.15 | 0.83 |
-# | Cannon et al. | 3 | 0.244 m | 4.00 | socp 100 % | 58 | 59 | 23 |
-# | plain NMPC (14) | 3 | 1.054 m | 1 | qp 100 % | 0.85 | 0.94 | 0.36 |
-# | plain NMPC (14) | 15 | 0.173 m | 1 | qp 100 % | 1.74 | 1.82 | 0.70 |
-# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | - | - | 14.8 | 15.1 | 5.8 |
+# | controller | N | RMS error | CPU ms per step, mean | median | p90 | mean, ratio to iterated N = 3 | rollouts / stage Jacobians | passes by route (qp, sqp, socp) |
+# |---|---:|---:|---:|---:|---:|---:|---:|---|
+# | plain NMPC (14) | 3 | 1.054 m | 0.68 | 0.66 | 0.75 | 0.41 | 1 / 3 | 1, 0, 0 |
+# | plain NMPC (14) | 5 | 0.800 m | 0.68 | 0.65 | 0.77 | 0.41 | 1 / 5 | 1, 0, 0 |
+# | plain NMPC (14) | 10 | 0.384 m | 0.95 | 0.92 | 1.05 | 0.58 | 1 / 10 | 1, 0, 0 |
+# | plain NMPC (14) | 15 | 0.173 m | 1.27 | 1.23 | 1.39 | 0.77 | 1 / 15 | 1, 0, 0 |
+# | plain NMPC (14) | 20 | 0.204 m | 1.55 | 1.41 | 1.68 | 0.95 | 1 / 20 | 1, 0, 0 |
+# | iterated robust NMPC, 1 pass | 3 | 1.054 m | 0.92 | 0.88 | 1.03 | 0.56 | 2 / 6 | 1, 0, 0 |
+# | iterated robust NMPC, 2 passes | 3 | 0.240 m | 1.16 | 1.12 | 1.29 | 0.71 | 3 / 9 | 2, 0, 0 |
+# | iterated robust NMPC, 3 passes (Algorithm 2) | 3 | 0.236 m | 1.63 | 1.65 | 1.89 | 1 | 4 / 12 | 2.43, 0.57, 0 |
+# | tube robust NMPC | 3 | 1.054 m | 0.79 | 0.76 | 0.92 | 0.48 | 2 / 6 | 1, 0, 0 |
+# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | 11.6 | 11.5 | 12.2 | 7.1 | - (6.0 iterations) | - |
+# | CasADi + IPOPT (the full NLP) | 10 | 0.112 m | 36.8 | 35.2 | 41.2 | 22.5 | - (6.3 iterations) | - |
+# | Cannon et al. | 3 | 0.244 m | 48.7 | 48.8 | 52.7 | 29.8 | 4 / 12 | 0, 0, 4 |
 #
-# Counts that no machine changes, per step: the iterated controller makes 4 rollouts of 3 stages with their
-# Jacobians (3 passes and the reported tube: 12 stage Jacobians), 3 QPs of 12 variables and, at 19 % of its
-# passes, a cone program of 12 variables solved in 2-4 sequential-QP iterations; plain NMPC at $N = 15$ makes
-# 1 rollout of 15 stages (15 stage Jacobians) and 1 QP of 60 variables.
+# A second full run on the same host, busier (another job of ours beside it), gave the same picture:
+# iterated over plain $N = 15$ 1.28 (1.29 here), 2 passes over plain $N = 15$ 0.94 (0.91), IPOPT $N = 3$ over
+# the iterated step 6.8 (7.1). The robust controllers linearize one rollout more than they make passes: the reported tube (20) of
+# the applied sequence (`docs/design.md`, decision 9).
 #
-# Two of the paper's computational claims still do not carry over to this implementation. Cannon et al.'s
-# algorithm is much more than "three or four times" dearer, and plain NMPC at the horizon that matches,
-# $N = 15$, is *cheaper* per step than the iterated controller at $N = 3$ (by a factor of 1.4 now, 3.5 before
-# the fast route): one QP of 15 stages costs less than three linearize-and-solve passes of 3 stages with
-# their tubes, because what a pass costs here is mostly Python around arithmetic of microseconds
-# (`benchmarks/README.md`, `bench_step_parts.py`). What does hold: the iterated controller is 5.8x cheaper
-# than the full NLP at the same horizon and accuracy. Question 4 asks why.
+# What holds of Sec. 5.3, from these numbers:
+#
+# - **The accuracy half holds.** At the same $N = 3$ plain NMPC tracks 4.5 times worse; it needs $N = 15$ to
+#   match the iterated controller (the rule above: RMS within 2 %). The iterated controller stopped after
+#   one pass is plain NMPC (the same 1.054 m: at a first pass (15) and (21) do not bind); the second pass is
+#   what gains the factor, the third adds 2 % of accuracy.
+# - **The cost half holds only with two passes.** With the paper's three passes the iterated step at
+#   $N = 3$ costs 1.29 times plain NMPC at $N = 15$ (mean CPU; it was 3.9 times before the fast route of
+#   issue 19): four rollouts with their Jacobians, three QPs of 12 variables and, at 19 % of its passes, a
+#   cone program, against one rollout of 15 stages and one QP of 60 variables. Stopped after two passes, as
+#   the paper suggests it could be, it flies 0.240 m, within the 2 % of the three-pass controller, at 0.91
+#   times plain NMPC $N = 15$'s cost (0.94 in the second run): cheaper by 6-9 %, a margin both runs show but small enough
+#   to call the two steps about equal in cost. Plain NMPC at $N = 15$ is still more accurate (0.173 m).
+# - **Against the full NLP it holds clearly**: IPOPT at $N = 3$ (same accuracy, 0.244 m) costs 7.1 times the
+#   iterated step (the target of issue 19 is 10 times; not met on this run).
+# - **Cannon et al.'s algorithm is 30 times dearer, not "three or four"**: its tube adds $N n_x = 36$
+#   second-order cones that bind at every solve, so each of its 4 passes is a cone program for Clarabel (no
+#   pass is settled by the QP).
+#
+# The step is still being optimized (issue 19, items 1-3 and 5, `benchmarks/`), so the milliseconds and the
+# ratios of the package's controllers may move; the accuracies and the counts will not. Question 4 asks why
+# a pass costs what it costs.
 #
 # A caution about the baseline: Cannon et al.'s controller as implemented here is fragile. With the reference
 # times of the loop written `Ts * (k + i)` instead of `k * Ts + Ts * i` (the same numbers up to the last bit)
-# it falls back 7 times by $t = 33$ s and then loses the flight (RMS 41 m); the loop above therefore computes
+# it falls back 7 times by $t = 33$ s and then loses the flight (RMS 41 m); `lockstep` therefore computes
 # them exactly as `simulate` does, so that every run here is the run `simulate` flies.
 #
 # But *why* is plain NMPC at $N = 3$ so much worse? It has the same model, the same cost and the same
@@ -469,10 +463,12 @@ assert thrust_row["paper"].max() < 1e-3 * thrust_row["hover"].min()             
 assert match["peer_N"] is not None and match["peer_N"] > 3                    # plain NMPC needs a longer horizon
 if n_steps == scenario.n_steps:                                                   # the whole maneuver: N = 15 (0.173 m)
     assert match["peer_N"] == 15
-cpu = {name: row["cpu_ms"] for name, row in timed.items()}                        # orderings that no load can flip:
-assert cpu["Cannon et al., N = 3"] > 2 * cpu["iterated robust NMPC, N = 3"]        # a cone program at each of 4 passes
-assert cpu["iterated robust NMPC, N = 3"] > cpu["plain NMPC (14), N = 3"]          # 3 passes against 1 of the same size
-assert all(row["rms"] < 1.5 and row["fallbacks"] == 0 for row in timed.values())
+row = {label: i for i, label in enumerate(labels)}                                # counts, which no load changes:
+assert sec53["qp"][row["Cannon et al., N = 3"]] == 0                               # a cone program at each pass
+assert sec53["linearizations"][reference] == sec53["iterations"][reference] + 1      # passes and the reported tube
+assert sec53["stages"][row["plain NMPC, N = 15"]] == 15
+assert sec53["rms"][reference] < 0.35 * sec53["rms"][row["plain NMPC, N = 3"]]       # the accuracy half, in one run
+assert np.all(sec53["rms"] < 1.5) and np.all(sec53["fallbacks"] == 0)
 assert all(r.completed and r.fallback_count == 0 for r in (explored["iterated"], explored["plain"]))
 
 # %% [markdown]
@@ -486,7 +482,7 @@ assert all(r.completed and r.fallback_count == 0 for r in (explored["iterated"],
 # 3. Remark 2 argues that guaranteed stability lets $N$ shrink. Run plain and iterated robust NMPC at
 #    $N = 2$ under both readings with the controls. With $N = 2$ and the paper's reading, how many moves
 #    does plain NMPC really decide?
-# 4. Why do the paper's computational claims not carry over here? Read the column "settled by the QP" of
+# 4. Why do the paper's computational claims not carry over here? Read the columns qp, sqp and socp of
 #    the lockstep table with lesson 9's QP-first screening: a pass whose QP optimum satisfies every cone
 #    constraint is settled without the cone solver. How often does that happen for the iterated controller,
 #    and for Cannon et al., whose cones bound the linearization error of the tube at every state and
