@@ -1,0 +1,45 @@
+"""Claims about contractive_mpc.timing.lockstep: the loop of simulate, side by side, with honest counts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import contractive_mpc as cm
+from contractive_mpc.errors import InvalidInputError
+from contractive_mpc.scenarios import climb_forward_land
+from contractive_mpc.simulation import simulate
+from contractive_mpc.timing import lockstep
+
+
+@pytest.fixture(scope="module")
+def setting():
+    scenario = climb_forward_land(seed=0)
+    return scenario, cm.DiscreteModel(cm.Quadcopter())
+
+
+def test_bad_input_names_the_argument(setting):
+    scenario, model = setting
+    with pytest.raises(InvalidInputError, match="controllers"):
+        lockstep({}, scenario, 3)
+    with pytest.raises(InvalidInputError, match="n_steps"):
+        lockstep({"plain": cm.PlainNMPC(model, scenario.Q, scenario.R, horizon=3)}, scenario, 0)
+
+
+def test_lockstep_flies_simulate_s_loop_and_counts_what_a_step_computes(setting):
+    scenario, model = setting
+    K = 6
+    plain = cm.PlainNMPC(model, scenario.Q, scenario.R, horizon=4)
+    iterated = cm.IteratedRobustNMPC(model, scenario.Q, scenario.R, horizon=3, wind_bound=scenario.wind_bound)
+    log = lockstep({"plain": plain, "iterated": iterated}, scenario, K)
+    assert "rollout_jacobians" not in vars(model)   # the counting wrapper is gone afterwards
+    p, it = log["plain"], log["iterated"]
+    # plain NMPC (14): one rollout of N stages and one QP per step
+    assert np.all(p["linearizations"] == 1) and np.all(p["stages"] == 4) and np.all(p["qp"] == 1)
+    # Algorithm 2: one rollout per pass and one for the reported tube (decision 9), each pass by one route
+    assert np.all(it["linearizations"] == it["iterations"] + 1) and np.all(it["stages"] == 3 * it["linearizations"])
+    assert np.all(it["qp"] + it["sqp"] + it["socp"] == it["iterations"])
+    assert all(v.shape == (K,) for v in (p["cpu"], it["cpu"])) and np.all(p["cpu"] >= 0)
+    # The same closed loop as simulate's (the same reference times, footnote 1's wind estimate).
+    sim = simulate(cm.PlainNMPC(model, scenario.Q, scenario.R, horizon=4), scenario, n_steps=K)
+    np.testing.assert_allclose(p["position_error"], sim.position_error, atol=1e-9)
