@@ -319,6 +319,7 @@ for (label, warm, bnd), rows in closed.items():
         "max_dual_15": np.nanmax(col["dual_15"]),
         "min_dual_21_active": min((r["dual_21"] for r in rows if "(21)" in r["active"]), default=np.nan),
         "margins_15_active": np.array([(r["J_bound"] - r["J"]) / r["J_bound"] for r in rows if "(15)" in r["active"]]),
+        "tight_15": int(np.sum((col["J_bound"] - col["J"]) / col["J_bound"] < 1e-5)),   # J at its bound (15)
         "fallbacks": int(col["fallback"].sum()),
     }
     print(f"{label:<9} {warm:<11} {bnd:<14} {row['rms']:8.4f} {row['passes']:7.2f} {row['later']:6d} "
@@ -375,6 +376,18 @@ print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previo
 #   on Sec. 5.1 nearly always together with (21) (2 steps without it), on the spiral mostly alone (38 of 56).
 #   The flag is a threshold on a multiplier, so near $10^{-4}$ it is a judgement: read it with the margin.
 #
+#   **And the multiplier of (15) is not unique.** The problem minimizes $\mathcal J$ itself, and (15) is
+#   $\mathcal J \le \mathcal J_0$. If $(\lambda_{15}, \lambda_{21}, \mu)$ satisfy the KKT conditions at a point, so do
+#   $(0, \lambda_{21}/(1+\lambda_{15}), \mu/(1+\lambda_{15}))$: divide the stationarity condition
+#   $(1+\lambda_{15})\nabla\mathcal J + \lambda_{21}\nabla g_{21} + \dots = 0$ by $1+\lambda_{15}$. So the same point is
+#   optimal without (15): minimizing $\mathcal J$ under $\mathcal J \le b$, the bound either holds at the optimum
+#   of the rest or makes the problem infeasible; it never moves the solution. Which multiplier a solver reports
+#   is its choice on that ray: Clarabel (the cvxpy path, which measured the 1.3 and 25 above) spreads the weight,
+#   the package's certified cone solve of the fast route (decision 17) reports $\lambda_{15} = 0$, so on the
+#   fast route the "(15) active" column above stays near 0 even where $\mathcal J$ sits at its bound. The
+#   margin is the honest measure: the cell below counts the steps where $\mathcal J$ is within $10^{-5}$ of
+#   (15)'s bound (`tight_15`).
+#
 # **Why `"previous_pass"` is the default.** It is the bound of the proof of Theorem 3, the only one of the two
 # with which no later pass can be infeasible whatever the warm start, and with it each pass costs at most what
 # the previous pass's sequence costs on its nonlinear prediction, so the loop "can be stopped at any time"
@@ -395,8 +408,8 @@ for (label, warm, bnd), row in table.items():
         assert row["active_15"] == 0 and row["max_dual_15"] < ACTIVE_DUAL_TOL, (label, bnd)
     if bnd == "previous_pass":
         assert row["infeasible"] == 0, (label, warm)                    # Theorem 3's bound: no later pass infeasible
-        if warm == "hover":                                             # the previous pass's cost is tight: (15) binds
-            assert row["max_dual_15"] > 1e-2, label                     # 1.3 and 25 measured, 100 x the residue
+        if warm == "hover":                                             # the previous pass's cost is tight: J at (15)'s bound
+            assert row["tight_15"] > 0, label                           # 81 and 55 steps measured (margin < 1e-5)
     elif warm == "paper":
         assert row["active_21"] == 0 and row["infeasible"] == 0, label  # the paper's J0(k) bounds nothing
 assert table["Sec. 5.1", "paper", "previous_pass"]["min_dual_21_active"] > 1e-3   # (21) binds (>= 1.1e-3 measured)
