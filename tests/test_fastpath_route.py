@@ -91,6 +91,37 @@ def test_cvxpy_objects_hold_what_the_cvxpy_path_leaves(name, model, climb, monke
     assert values[True]["active"] == values[False]["active"]
 
 
+@pytest.mark.parametrize("name", ["plain", "tube", "iterated"])
+def test_cvxpy_objects_read_after_lazy_steps(name, model, climb, monkeypatch):
+    """The fast route writes the cvxpy objects only when they are read: after a closed loop read nothing in
+    between, a read through the controller gives what the cvxpy path leaves after the same loop."""
+    values = {}
+    for fast in (True, False):
+        ctrl = build(name, model, climb, monkeypatch, fast)
+        kept = ctrl.du  # a reference from before the loop: the same Variable, brought up to date by a read
+        simulate(ctrl, climb, n_steps=15, raise_errors=True)
+        if fast:
+            assert ctrl.fast_route().pending is not None  # nothing written during the loop
+            stale = None if kept.value is None else kept.value.copy()
+        values[fast] = {
+            "du": ctrl.du.value.copy(), "dx": ctrl.dx.value.copy(),
+            "duals": {label: np.array(ctrl.dual(label), dtype=float) for label in ctrl.constraints},
+            "parameters": {p.name(): np.copy(p.value) for p in ctrl.problem.parameters()},
+            "active": ctrl.active_constraints(),
+        }
+        if fast:
+            assert ctrl.fast_route().pending is None
+            assert kept is ctrl.du and stale is None  # nothing was written before the read
+    for key in ("du", "dx"):
+        np.testing.assert_allclose(values[True][key], values[False][key], atol=1e-3)
+    for label, dual in values[False]["duals"].items():  # to the cone solver's digits (see above)
+        np.testing.assert_allclose(values[True]["duals"][label], dual, atol=1e-3 * (1.0 + np.abs(dual).max()),
+                                   err_msg=label)
+    for pname, value in values[False]["parameters"].items():  # the loops agree to 1e-7 in u (Clarabel's)
+        np.testing.assert_allclose(values[True]["parameters"][pname], value, rtol=1e-5, atol=1e-6, err_msg=pname)
+    assert values[True]["active"] == values[False]["active"]
+
+
 def test_the_route_is_taken_exactly_when_documented(model, climb, monkeypatch):
     monkeypatch.setenv(FAST_ENV, "1")
     assert ineligibility(make_controller("iterated", model, climb)) is None

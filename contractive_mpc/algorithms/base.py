@@ -122,6 +122,52 @@ class FixedAttribute:
                                    f"for it); build a new controller with {self.name}={value!r}")
 
 
+class SyncedAttribute:
+    """A cvxpy object of a controller (a Variable, Parameter, expression) that is brought up to date when read.
+
+    The fast route (:mod:`.fast`) solves a pass on arrays and keeps the pass it settled aside;
+    the cvxpy objects are written from it (``FastRoute.flush``) only when something reads them:
+    this attribute (``ctrl.du``, ``ctrl.e_x``, ``ctrl.J``, ``ctrl.prediction``, ...),
+    :attr:`ConvexController.problem`, :attr:`~ConvexController.constraints`,
+    :meth:`~ConvexController.dual`, :meth:`~ConvexController.describe` and the like. A reference
+    kept from before a step (``du = ctrl.du``) is the same object, but its ``.value`` is only
+    brought up to date by a read through the controller (``ctrl.du.value``).
+
+    Installed by :class:`ConvexController` on the package's problem classes, for the cvxpy
+    objects their hooks create; the value lives in the instance's ``__dict__``.
+
+    Parameters
+    ----------
+    name : str
+        The attribute's name.
+    """
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        stored = obj.__dict__
+        route = stored.get("_fast_route")
+        if route is not None and route.pending is not None:
+            route.flush()
+        try:
+            return stored[self.name]
+        except KeyError:
+            raise AttributeError(self.name) from None
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.name] = value
+
+
+def _is_cvxpy_object(value) -> bool:
+    """Whether a value read from a controller depends on the values the fast route writes lazily."""
+    if isinstance(value, (cp.Expression, Prediction)):
+        return True
+    return isinstance(value, (list, tuple)) and bool(value) and all(isinstance(v, cp.Expression) for v in value)
+
+
 def assign(parameter: cp.Parameter, value) -> None:
     """Set a Parameter's value without cvxpy's validation.
 
@@ -282,6 +328,29 @@ class ConvexController:
                 con.set_label(label)
         self._assemble()
         self._compile()
+        self._sync_on_read()
+
+    def _sync_on_read(self) -> None:
+        """Put a :class:`SyncedAttribute` on the class for each cvxpy object the hooks created (the package's
+        problem classes only: only they take the fast route, whose writes are lazy)."""
+        cls = type(self)
+        if "fast_cones" not in cls.__dict__:
+            return
+        for name, value in list(self.__dict__.items()):
+            if not name.startswith("_") and _is_cvxpy_object(value) and not hasattr(cls, name):
+                setattr(cls, name, SyncedAttribute(name))
+
+    def sync(self) -> None:
+        """Write the last pass the fast route settled into the cvxpy objects now (done on any read of them).
+
+        The fast route (:mod:`.fast`) writes the Parameters, the Variables and the dual values of its
+        last pass only when they are read; reading them through the controller (``ctrl.du``,
+        ``ctrl.problem``, ``ctrl.constraints``, :meth:`dual`, :meth:`describe`, ...) calls this. Call it
+        yourself before reading a cvxpy object you kept a reference to from before the step.
+        """
+        route = self.__dict__.get("_fast_route")
+        if route is not None:
+            route.flush()
 
     # ------------------------------------------------------------------ the hooks of a problem class
     def declare(self) -> None:
@@ -419,6 +488,7 @@ class ConvexController:
     @property
     def cone_bounds(self) -> Mapping[str, ConeBound]:
         """The cone bounds declared with :meth:`cone`, by label (read-only)."""
+        self.sync()
         return MappingProxyType(self._cone_bounds)
 
     # ------------------------------------------------------------------ fixed after construction
@@ -435,6 +505,7 @@ class ConvexController:
     @property
     def problem(self) -> cp.Problem:
         """The cvxpy problem (read-only: add constraints with :meth:`add_constraint`)."""
+        self.sync()
         return self._problem
 
     @problem.setter
@@ -445,6 +516,7 @@ class ConvexController:
     @property
     def constraints(self) -> ConstraintGroups:
         """The constraints grouped by label, read-only (see :class:`ConstraintGroups`)."""
+        self.sync()
         return self._groups
 
     # ------------------------------------------------------------------ assembly and compilation
@@ -690,8 +762,6 @@ class ConvexController:
         **fields
             Further :class:`SolveResult` fields (``iterations``, ...).
         """
-        if self._fast_route is not None:
-            self._fast_route.flush()
         # "socp" when a cone constraint shaped a pass: the cone solver's or the fast route's cone solve ("sqp").
         path = "socp" if any(p.path in ("socp", "sqp") for p in passes) else "qp"
         solver = next(p.solver for p in reversed(passes) if (p.path == "qp") == (path == "qp"))
@@ -777,8 +847,7 @@ class ConvexController:
         A cone bound counts only when its relative margin is below :data:`ACTIVE_MARGIN_TOL`
         too (an interior point leaves small multipliers on a cone that holds with room).
         """
-        if self._fast_route is not None:
-            self._fast_route.flush()
+        self.sync()
         out = []
         # A solve settled by the QP-first screening has the cones' multipliers at 0 exactly.
         labels = self._linear_inequality_labels if self._last_path == "qp" else self._inequality_labels
@@ -809,8 +878,7 @@ class ConvexController:
             bound (15), (21), written ``|r| <= sqrt(bound)``, the multiplier of the paper's
             form ``J <= bound`` (:meth:`ConeBound.paper_dual`).
         """
-        if self._fast_route is not None:
-            self._fast_route.flush()
+        self.sync()
         values = [c.dual_value for c in self._groups[label]]
         if any(v is None for v in values):
             return None
@@ -866,13 +934,16 @@ class ConvexController:
         str
             Plain text; in a notebook the controller displays the same as Markdown with LaTeX.
         """
+        self.sync()
         return _describe.as_text(self)
 
     def _repr_markdown_(self) -> str:
+        self.sync()
         return _describe.as_markdown(self)
 
     def user_groups(self) -> dict[str, tuple[tuple, cp.Expression | None]]:
         """Your groups (:meth:`add_constraint`): ``label -> (constraints, penalty or None)``, a copy."""
+        self.sync()
         return dict(self._user_groups)
 
     def __repr__(self) -> str:
@@ -881,6 +952,7 @@ class ConvexController:
 
 __all__ = [
     "ACTIVE_DUAL_TOL", "ACTIVE_MARGIN_TOL", "COMPILE_MEMORY_SHARE", "DENSE_QP_LIMIT", "FEASIBILITY_TOL",
-    "WARM_STARTS", "ConeBound", "ConvexController", "FixedAttribute", "PassBounds", "PassOutcome", "assign",
+    "WARM_STARTS", "ConeBound", "ConvexController", "FixedAttribute", "PassBounds", "PassOutcome", "SyncedAttribute",
+    "assign",
     "available_memory_mib",
 ]
