@@ -122,6 +122,40 @@ def test_cvxpy_objects_read_after_lazy_steps(name, model, climb, monkeypatch):
     assert values[True]["active"] == values[False]["active"]
 
 
+@pytest.mark.parametrize("scenario_name", ["climb", "spiral"])
+def test_reported_tube_of_one_call_equals_the_linearization_route(scenario_name, model, monkeypatch, request):
+    """Decision 9's tube from the fused rollout-and-tube function (fastpath/tubefunction.py) equals the tube
+    around a fresh linearization (the rollout Jacobians and the pass function, the route before it) and the
+    numpy recursion of ``applied_tube``, at the applied sequences of a closed loop."""
+    scenario = request.getfixturevalue(scenario_name)
+    ctrl = build("iterated", model, scenario, monkeypatch, True)
+    states, results = [], []
+    solve = ctrl.solve
+
+    def recording(x, x_ref, u_ref, d):
+        res = solve(x, x_ref, u_ref, d)
+        states.append((np.array(x, dtype=float), np.array(d, dtype=float)))
+        results.append(res)
+        return res
+
+    ctrl.solve = recording
+    simulate(ctrl, scenario, n_steps=25, raise_errors=True)
+    route = ctrl.fast_route()
+    checked = 0
+    for (x, d), res in zip(states, results, strict=True):
+        if res.fallback:
+            continue
+        lower, upper = route.applied_tube(x, res.u, d)
+        np.testing.assert_array_equal(lower, res.tube_lower)
+        old_lower, old_upper = ctrl._tube_around(ctrl.linearize(x, res.u, d))
+        np.testing.assert_allclose(lower, old_lower, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(upper, old_upper, rtol=1e-12, atol=1e-12)
+        numpy_lower, numpy_upper = ctrl.applied_tube(x, res.u, d)
+        np.testing.assert_allclose(upper, numpy_upper, rtol=1e-9, atol=1e-12)
+        checked += 1
+    assert checked >= 20
+
+
 def test_the_route_is_taken_exactly_when_documented(model, climb, monkeypatch):
     monkeypatch.setenv(FAST_ENV, "1")
     assert ineligibility(make_controller("iterated", model, climb)) is None

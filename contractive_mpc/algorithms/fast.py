@@ -42,6 +42,7 @@ import os
 import numpy as np
 
 from ..fastpath.fastpass import FastPass, PassSolution
+from ..fastpath.tubefunction import TubeFunction
 from ..linearization import Linearization
 
 #: Environment variable that turns the fast route off when set to "0".
@@ -96,6 +97,8 @@ class FastRoute:
         self.fast = FastPass(ctrl.model, ctrl.horizon, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper,
                              cones=self.cones, remainder_M=None if remainder is None else remainder.M,
                              wind_bound=getattr(ctrl, "wind_bound", 0.0), compiled=ctrl.model.compiled)
+        self.tube_function = (TubeFunction(ctrl.model, ctrl.horizon, remainder.M, ctrl.wind_bound,
+                                           compiled=ctrl.model.compiled) if self.tube else None)
         self._cache: tuple | None = None  # (lin, x_ref, u_ref, L_P, PassData) of the last evaluation
         self._refs: tuple | None = None
         self.pending: tuple | None = None  # the last pass the route settled, not yet written (flush)
@@ -133,6 +136,27 @@ class FastRoute:
         data = self.fast.data(lin, x_ref, u_ref, L_P)
         self._cache = (lin, x_ref, u_ref, L_P, data)
         return data
+
+    def applied_tube(self, x, u, d) -> tuple[np.ndarray, np.ndarray] | None:
+        """The reported tube of decision 9 from one call (:mod:`~contractive_mpc.fastpath.tubefunction`).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (nx,)
+        u : numpy.ndarray, shape (N, nu)
+            The applied sequence.
+        d : numpy.ndarray, shape (N, nd)
+
+        Returns
+        -------
+        tuple of numpy.ndarray or None
+            ``(lower, upper)``, each (N + 1, nx); None where the prediction or the tube is not finite
+            (the caller's linearization then raises as it always did).
+        """
+        x_pred, width = self.tube_function(x, u, d)
+        if not (np.isfinite(x_pred).all() and np.isfinite(width).all()):
+            return None
+        return x_pred - width, x_pred + width
 
     # ------------------------------------------------------------------ one pass
     def solve(self, lin: Linearization, x_ref, u_ref, J0: float, J0_delta: float) -> tuple[object, PassSolution] | None:

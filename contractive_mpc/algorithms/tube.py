@@ -265,8 +265,12 @@ class TubeRobustNMPC(ContractiveNMPC):
 
     def step_fields(self, u, lin, x, d, outcome) -> dict:
         # The applied sequence's own prediction (decision 9); at a fallback u = u^0 it is ``lin`` itself.
-        applied = lin if u is lin.u else self.linearize(x, u, d)
-        lower, upper = self._tube_around(applied)
+        # On the fast route the prediction and the tube are one compiled call (algorithms/fast.py).
+        route = self.fast_route() if u is not lin.u else None
+        tube = route.applied_tube(x, u, d) if route is not None else None
+        if tube is None:
+            tube = self._tube_around(lin if u is lin.u else self.linearize(x, u, d))
+        lower, upper = tube
         return {**super().step_fields(u, lin, x, d, outcome), "tube_lower": lower, "tube_upper": upper}
 
     # ------------------------------------------------------------------ the tube

@@ -7,6 +7,8 @@
 * :mod:`.conefunction`: the cone program's functions, derivatives and KKT residuals in one compiled call;
 * :mod:`.conesolve`: the cone program of (15) and (21) on the condensed inputs, by a sequential QP
   certified by its KKT conditions;
+* :mod:`.tubefunction`: the reported tube of decision 9 (the prediction under the applied sequence and the
+  tube (20) along it) from one compiled call;
 * :mod:`.fastpass`: one pass: the data, DAQP on the box QP, the cone checks, the cone solve.
 
 ``contractive_mpc.algorithms.fast`` puts it behind ``ConvexController.solve_pass`` (decision 17).

@@ -183,6 +183,44 @@ def split_vector(vector: ca.MX, shapes: dict[str, tuple[int, ...]]) -> dict[str,
     return out
 
 
+def tube_widths(A_i: list, Bd_i: list, D: ca.MX, wind: ca.MX, Mxx_t: ca.MX, Mxd_t: ca.MX, Mdd_t: ca.MX) -> list:
+    """The half-widths ``w_0 .. w_N`` of the outer tube (20) as CasADi expressions.
+
+    :meth:`RemainderBound.tube_widths` in block form:
+    ``w_{i+1} = (|A_i| + cross_i) w_i + (1/2 M_xx w_i) w_i + |B_d,i| rho_i + 1/2 rho_i' M_dd rho_i``
+    with ``rho_i = b + |d_i|`` (the true disturbance is anywhere in ``[-b, b]`` around the estimate).
+
+    Parameters
+    ----------
+    A_i, Bd_i : list of casadi.MX
+        The Jacobians of (11) stage by stage, (nx, nx) and (nx, nd).
+    D : casadi.MX, shape (nd, N)
+        The disturbance estimate, a column a stage.
+    wind : casadi.MX
+        ``b`` of (19).
+    Mxx_t, Mxd_t, Mdd_t : casadi.MX
+        The blocks of :func:`remainder_blocks` as :func:`split_vector` reads them.
+
+    Returns
+    -------
+    list of casadi.MX
+        ``N + 1`` columns (nx, 1).
+    """
+    nx = A_i[0].shape[0]
+    # A (nx*nx)-vector v with numpy rows (j, a) is the CasADi matrix reshape(v, nx, nx).T.
+    w = [ca.MX(nx, 1)]
+    for i in range(len(A_i)):
+        rho = wind + ca.fabs(D[:, i])
+        free = ca.mtimes(ca.fabs(Bd_i[i]), rho) + ca.mtimes(Mdd_t.T, ca.vec(ca.mtimes(rho, rho.T)))
+        if i == 0:
+            w.append(free)  # w_0 = 0
+            continue
+        G = ca.fabs(A_i[i]) + ca.reshape(ca.mtimes(Mxd_t.T, rho), nx, nx).T
+        quad = ca.reshape(ca.mtimes(Mxx_t.T, w[i]), nx, nx).T
+        w.append(ca.mtimes(G, w[i]) + ca.mtimes(quad, w[i]) + free)
+    return w
+
+
 def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     """The CasADi function of one pass (module docstring) at horizon ``N``.
 
@@ -238,19 +276,7 @@ def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     lower = ca.vertcat(*[ulo - U[:, i] for i in range(N)])
     upper = ca.vertcat(*[uhi - U[:, i] for i in range(N)])
 
-    # The outer tube (20) along the rollout, RemainderBound.tube_widths in the same block form:
-    # w_{i+1} = (|A_i| + cross_i) w_i + (1/2 M_xx w_i) w_i + |B_d,i| rho_i + 1/2 rho_i' M_dd rho_i.
-    # A (nx*nx)-vector v with numpy rows (j, a) is the CasADi matrix reshape(v, nx, nx).T.
-    w = [ca.MX(nx, 1)]
-    for i in range(N):
-        rho = wind + ca.fabs(D[:, i])  # the true disturbance is anywhere in [-b, b]
-        free = ca.mtimes(ca.fabs(Bd_i[i]), rho) + ca.mtimes(Mdd_t.T, ca.vec(ca.mtimes(rho, rho.T)))
-        if i == 0:
-            w.append(free)  # w_0 = 0
-            continue
-        G = ca.fabs(A_i[i]) + ca.reshape(ca.mtimes(Mxd_t.T, rho), nx, nx).T
-        quad = ca.reshape(ca.mtimes(Mxx_t.T, w[i]), nx, nx).T
-        w.append(ca.mtimes(G, w[i]) + ca.mtimes(quad, w[i]) + free)
+    w = tube_widths(A_i, Bd_i, D, wind, Mxx_t, Mxd_t, Mdd_t)
     cw = [ca.norm_2(ca.mtimes(LQ, w[i])) for i in range(N)] + [ca.norm_2(ca.mtimes(LP, w[N]))]
     J0_delta = (sum((ca.norm_2(stage_m[i]) + cw[i]) ** 2 for i in range(N)) + ca.sumsqr(input_m)
                 + (ca.norm_2(term_m) + cw[N]) ** 2)
@@ -355,5 +381,5 @@ class PassFunction:
 
 __all__ = [
     "ARGUMENTS", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "output_shapes", "remainder_blocks",
-    "split_vector",
+    "split_vector", "tube_widths",
 ]
