@@ -90,6 +90,11 @@ class Model(ABC):
 
     def _check_state_for_equilibrium(self, x) -> np.ndarray:
         """``x`` as an (nx,) float array; NonFinitePredictionError when it is NaN/inf, InvalidInputError else."""
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self.nx,):  # a prediction's terminal state
+            if not np.isfinite(x).all():
+                raise NonFinitePredictionError("x: the state is not finite (NaN or inf): the prediction diverged, "
+                                               "no equilibrium stands for it")
+            return x
         try:
             arr = np.asarray(x)
         except (TypeError, ValueError):
