@@ -112,6 +112,7 @@ def test_cvxpy_objects_read_after_lazy_steps(name, model, climb, monkeypatch):
         if fast:
             assert ctrl.fast_route().pending is None
             assert kept is ctrl.du and stale is None  # nothing was written before the read
+        values[fast, "reset"] = _after_reset(ctrl, climb)
     for key in ("du", "dx"):
         np.testing.assert_allclose(values[True][key], values[False][key], atol=1e-3)
     for label, dual in values[False]["duals"].items():  # to the cone solver's digits (see above)
@@ -120,6 +121,18 @@ def test_cvxpy_objects_read_after_lazy_steps(name, model, climb, monkeypatch):
     for pname, value in values[False]["parameters"].items():  # the loops agree to 1e-7 in u (Clarabel's)
         np.testing.assert_allclose(values[True]["parameters"][pname], value, rtol=1e-5, atol=1e-6, err_msg=pname)
     assert values[True]["active"] == values[False]["active"]
+    # reset() keeps the last solve's values on both routes (the fast route writes its last pass first)
+    np.testing.assert_allclose(values[True, "reset"], values[False, "reset"], atol=1e-3)
+
+
+def _after_reset(ctrl, climb):
+    """``du`` after a second loop of 5 steps, a reset and nothing read: that loop's last solution."""
+    simulate(ctrl, climb, n_steps=5, raise_errors=True)
+    before = ctrl.fast_route()
+    pending = before is not None and before.pending is not None
+    ctrl.reset()
+    assert before is None or pending  # on the fast route the reset found the last pass unwritten
+    return ctrl.du.value.copy()
 
 
 @pytest.mark.parametrize("scenario_name", ["climb", "spiral"])

@@ -891,8 +891,10 @@ class ConvexController:
     def reset(self) -> None:
         """Forget everything a run leaves behind: warm start, solver state.
 
-        A reset controller gives bit-identical results to a freshly built one.
+        A reset controller gives bit-identical results to a freshly built one. The cvxpy objects keep the
+        last solve's values, as on the cvxpy path (the fast route's last pass is written first).
         """
+        self.sync()
         self._previous = None
         self._backend_impl.reset()
         if self._fast_route is not None:
