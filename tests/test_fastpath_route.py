@@ -135,6 +135,32 @@ def _after_reset(ctrl, climb):
     return ctrl.du.value.copy()
 
 
+def test_a_new_terminal_heading_writes_the_last_pass_with_its_own_weight(model, climb, monkeypatch):
+    """The terminal weight follows the rollout's heading (Sec. 5.1). A pass at a new heading, with the last
+    pass not yet written, gets the new weight in its bound J0, and the last pass is written with its own."""
+    from contractive_mpc.cost import quadratic_cost
+
+    eager, lazy = (build("iterated", model, climb, monkeypatch, True) for _ in range(2))
+    for ctrl in (eager, lazy):
+        res = _step_at(ctrl, climb)
+    eager.sync()  # written at once, with the step's own terminal weight
+    expected = {label: np.array(eager.dual(label), dtype=float) for label in eager.constraints}
+    assert lazy.fast_route().pending is not None
+    t = np.arange(lazy.horizon + 1) * climb.Ts + 12 * climb.Ts
+    x_ref, u_ref = climb.reference(t)
+    x = x_ref[0].copy()
+    x[8] += np.radians(7.0)  # seven degrees of heading: another terminal weight
+    lin = lazy.linearize(x, res.u, np.zeros((lazy.horizon, 3)))
+    P = lazy._terminal_weight(lin.x[-1])[0]
+    assert P is not lazy.P
+    J0 = lazy.bounds_at(lin, x_ref, u_ref[:-1]).J0
+    assert J0 == pytest.approx(quadratic_cost(lin.x - x_ref, lin.u - u_ref[:-1], lazy.Q, lazy.R, P), rel=1e-10)
+    assert lazy.P is P
+    for label, dual in expected.items():
+        np.testing.assert_allclose(np.array(lazy.dual(label), dtype=float), dual, rtol=1e-12, atol=1e-12,
+                                   err_msg=label)
+
+
 @pytest.mark.parametrize("scenario_name", ["climb", "spiral"])
 def test_reported_tube_of_one_call_equals_the_linearization_route(scenario_name, model, monkeypatch, request):
     """Decision 9's tube from the fused rollout-and-tube function (fastpath/tubefunction.py) equals the tube

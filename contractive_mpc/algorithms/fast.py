@@ -124,11 +124,10 @@ class FastRoute:
         -------
         PassData
         """
-        if x_ref is None:
-            x_ref, u_ref = self._refs
-        else:
-            self._refs = (x_ref, u_ref)
-        self.ctrl._update_terminal(lin)  # Sec. 5.1: P at the rollout's terminal heading
+        refs = self._refs if x_ref is None else (x_ref, u_ref)
+        self.ctrl._update_terminal(lin)  # Sec. 5.1: P at the rollout's terminal heading (may write the last pass)
+        self._refs = refs
+        x_ref, u_ref = refs
         L_P = self.ctrl._L_P
         cache = self._cache
         if cache is not None and cache[0] is lin and cache[1] is x_ref and cache[2] is u_ref and cache[3] is L_P:

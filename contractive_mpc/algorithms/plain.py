@@ -204,11 +204,14 @@ class PlainNMPC(ConvexController):
         """Sec. 5.1: ``P`` is recomputed at each sampling instant (here: looked up, once per linearization)."""
         if self._terminal_for is lin:
             return
-        self._terminal_for = lin
         P, L_P = self._terminal_weight(lin.x[-1])
         if P is not self.P:
+            # The fast route's last pass, not yet written into the cvxpy objects, is written with its own P
+            # first (reading ``self.L_P`` would write it, in the middle of this update).
+            self.sync()
             self.P, self._L_P = P, L_P
             assign(self.L_P, L_P)
+        self._terminal_for = lin
 
     # ------------------------------------------------------------------ the cost in numpy
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
