@@ -153,12 +153,17 @@ def test_a_new_terminal_heading_writes_the_last_pass_with_its_own_weight(model, 
     lin = lazy.linearize(x, res.u, np.zeros((lazy.horizon, 3)))
     P = lazy._terminal_weight(lin.x[-1])[0]
     assert P is not lazy.P
-    J0 = lazy.bounds_at(lin, x_ref, u_ref[:-1]).J0
-    assert J0 == pytest.approx(quadratic_cost(lin.x - x_ref, lin.u - u_ref[:-1], lazy.Q, lazy.R, P), rel=1e-10)
+    bounds = lazy.bounds_at(lin, x_ref, u_ref[:-1])
+    assert bounds.J0 == pytest.approx(quadratic_cost(lin.x - x_ref, lin.u - u_ref[:-1], lazy.Q, lazy.R, P),
+                                      rel=1e-10)
     assert lazy.P is P
     for label, dual in expected.items():
         np.testing.assert_allclose(np.array(lazy.dual(label), dtype=float), dual, rtol=1e-12, atol=1e-12,
                                    err_msg=label)
+    np.testing.assert_array_equal(lazy.L_P.value, eager.L_P.value)  # the written pass's own weight
+    assert lazy.P is P  # and the controller's state of the moment kept
+    lazy.set_parameters(lin, x_ref, u_ref[:-1], bounds)  # what the cvxpy path does next: the new weight
+    np.testing.assert_array_equal(lazy.L_P.value, lazy._terminal_weight(lin.x[-1])[1])
 
 
 @pytest.mark.parametrize("scenario_name", ["climb", "spiral"])

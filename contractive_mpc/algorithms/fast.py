@@ -209,10 +209,20 @@ class FastRoute:
     def flush(self) -> None:
         """Write the last pass the route settled into the cvxpy objects, once: its Parameters (the class's
         ``set_parameters``), then its solution and multipliers (:meth:`write`)."""
-        if self.pending is not None:
-            (data, sol, bounds, x_ref, u_ref), self.pending = self.pending, None
-            self.ctrl.set_parameters(data.lin, x_ref, u_ref, bounds)
+        if self.pending is None:
+            return
+        (data, sol, bounds, x_ref, u_ref), self.pending = self.pending, None
+        # Written at any later read: set_parameters looks up the pass's own terminal weight (Sec. 5.1) and
+        # fills the caches for its linearization; the controller's state of the moment is put back after.
+        ctrl = self.ctrl
+        saved = (ctrl.P, ctrl._L_P, ctrl._terminal_for, getattr(ctrl, "_tube_cache", None), self._cache, self._refs)
+        try:
+            ctrl.set_parameters(data.lin, x_ref, u_ref, bounds)
             self.write(data, sol, bounds.J0, bounds.J0_delta)
+        finally:
+            ctrl.P, ctrl._L_P, ctrl._terminal_for, tube_cache, self._cache, self._refs = saved
+            if hasattr(ctrl, "_tube_cache"):
+                ctrl._tube_cache = tube_cache
 
     def write(self, data, sol: PassSolution, J0: float, J0_delta: float) -> None:
         """Put a pass's solution and multipliers into the cvxpy Variables and dual values (module docstring).

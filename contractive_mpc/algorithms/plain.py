@@ -187,6 +187,8 @@ class PlainNMPC(ConvexController):
         """
         N, nx = self.horizon, self.model.nx
         self._update_terminal(lin)
+        # Always (not only when P changes): the fast route writes a pass's own P here later (FastRoute.flush).
+        assign(self.L_P, self._L_P)
         assign(self.A_stack, lin.A.reshape(N * nx, nx))
         assign(self.B_stack, lin.B_u.reshape(N * nx, -1))
         assign(self.c, lin.residual)
@@ -206,11 +208,10 @@ class PlainNMPC(ConvexController):
             return
         P, L_P = self._terminal_weight(lin.x[-1])
         if P is not self.P:
-            # The fast route's last pass, not yet written into the cvxpy objects, is written with its own P
-            # first (reading ``self.L_P`` would write it, in the middle of this update).
-            self.sync()
             self.P, self._L_P = P, L_P
-            assign(self.L_P, L_P)
+            # The Parameter itself, not through ``self.L_P``: that read would write the fast route's last pass,
+            # in the middle of this update (the route writes it later with its own P, FastRoute.flush).
+            assign(self.__dict__["L_P"], L_P)
         self._terminal_for = lin
 
     # ------------------------------------------------------------------ the cost in numpy
