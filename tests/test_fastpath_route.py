@@ -135,6 +135,20 @@ def _after_reset(ctrl, climb):
     return ctrl.du.value.copy()
 
 
+def test_optimize_after_a_lazy_step_solves_that_step(model, climb, monkeypatch):
+    """``optimize()`` right after a step, nothing read: the problem of the step's last pass (written first)."""
+    ctrls = []
+    for f in (True, False):  # the route is decided at the first pass, by the environment then
+        ctrls.append(build("plain", model, climb, monkeypatch, f))
+        _step_at(ctrls[-1], climb)
+        _step_at(ctrls[-1], climb, k=40)
+    fast, slow = ctrls
+    assert fast.fast_route().pending is not None
+    for ctrl in (fast, slow):
+        assert ctrl.optimize().status == "optimal"
+    np.testing.assert_allclose(fast.du.value, slow.du.value, atol=1e-6)
+
+
 def test_a_new_terminal_heading_writes_the_last_pass_with_its_own_weight(model, climb, monkeypatch):
     """The terminal weight follows the rollout's heading (Sec. 5.1). A pass at a new heading, with the last
     pass not yet written, gets the new weight in its bound J0, and the last pass is written with its own."""

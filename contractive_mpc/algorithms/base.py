@@ -804,8 +804,7 @@ class ConvexController:
             Status, objective value, which path settled it (``"qp"`` or ``"socp"``) and by
             which solver.
         """
-        if self._fast_route is not None:
-            self._fast_route.pending = None  # the values written now are this solve's
+        self.sync()  # a pass of the fast route not yet written is written first: what you set by hand stays
         outcome = self._backend_impl.solve()
         self._solved = True
         self._last_path = outcome.path
