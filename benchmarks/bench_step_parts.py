@@ -33,7 +33,7 @@ def parts():
     from contractive_mpc import IteratedRobustNMPC
     from contractive_mpc.algorithms import base, fast, tube
     from contractive_mpc.algorithms.backends import screening
-    from contractive_mpc.fastpath import conefunction, conesolve, fastpass, passdata
+    from contractive_mpc.fastpath import conefunction, conesolve, fastpass, passdata, tubefunction
 
     return [
         ("step (IteratedRobustNMPC.solve)", IteratedRobustNMPC, "solve"),
@@ -48,8 +48,9 @@ def parts():
         ("      cone function call (per iterate)", conefunction.ConeFunction, "__call__"),
         ("  cvxpy path: screened solve (QP, checks, Clarabel)", screening.Screened, "solve"),
         ("conclude (result, applied tube, cvxpy objects)", base.ConvexController, "conclude"),
-        ("  write the cvxpy objects (once a step)", fast.FastRoute, "flush"),
+        ("  write the cvxpy objects (only when read: none in a closed loop)", fast.FastRoute, "flush"),
         ("  step_fields (the applied tube, decision 9)", tube.TubeRobustNMPC, "step_fields"),
+        ("    tube function call (prediction and tube (20), one call)", tubefunction.TubeFunction, "__call__"),
     ]
 
 

@@ -23,16 +23,17 @@ condensed inputs (:mod:`~contractive_mpc.fastpath.conesolve`). Where its certifi
 the pass is solved by the cvxpy path (Clarabel on the whole problem): :attr:`PassOutcome.path`
 is ``"qp"``, ``"sqp"`` (the certified cone solve) or ``"socp"`` (Clarabel).
 
-The cvxpy objects are kept as the cvxpy path leaves them: after a step (and before
-``dual()`` or ``active_constraints()`` reads them) the Parameters hold the last pass
-attempted, the Variables ``dx``, ``du`` its solution and every constraint its dual value, in
-cvxpy's conventions
+The cvxpy objects are kept as the cvxpy path leaves them, written when they are read
+(:class:`~.base.SyncedAttribute`: ``ctrl.du``, ``ctrl.problem``, ``ctrl.constraints``,
+``dual()``, ``describe()``, ``ctrl.sync()``, ...; a closed loop that reads nothing writes
+nothing): the Parameters hold the last pass attempted, the Variables ``dx``, ``du`` its
+solution and every constraint its dual value, in cvxpy's conventions
 (the multipliers of the LTV model (9) and of the initial state from the stationarity of the
 Lagrangian in ``dx``, a backward recursion; tested against the cvxpy path in
 ``tests/test_fastpath.py``), so ``dual()``, ``active_constraints()`` and a student's reading of
-``ctrl.du.value`` work as before. The bounds, ``J``, ``J^Delta``, the active sets and the
-reported tube (decision 9) are computed from the arrays at hand, without reading a cvxpy
-value.
+``ctrl.du.value`` work as before. The bounds, ``J``, ``J^Delta`` and the active sets are
+computed from the arrays at hand, without reading a cvxpy value; the reported tube
+(decision 9) is one compiled call (:mod:`~contractive_mpc.fastpath.tubefunction`).
 """
 
 from __future__ import annotations
