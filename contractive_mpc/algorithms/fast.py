@@ -23,16 +23,17 @@ condensed inputs (:mod:`~contractive_mpc.fastpath.conesolve`). Where its certifi
 the pass is solved by the cvxpy path (Clarabel on the whole problem): :attr:`PassOutcome.path`
 is ``"qp"``, ``"sqp"`` (the certified cone solve) or ``"socp"`` (Clarabel).
 
-The cvxpy objects are kept as the cvxpy path leaves them: after a step (and before
-``dual()`` or ``active_constraints()`` reads them) the Parameters hold the last pass
-attempted, the Variables ``dx``, ``du`` its solution and every constraint its dual value, in
-cvxpy's conventions
+The cvxpy objects are kept as the cvxpy path leaves them, written when they are read
+(:class:`~.base.SyncedAttribute`: ``ctrl.du``, ``ctrl.problem``, ``ctrl.constraints``,
+``dual()``, ``describe()``, ``ctrl.sync()``, ...; a closed loop that reads nothing writes
+nothing): the Parameters hold the last pass attempted, the Variables ``dx``, ``du`` its
+solution and every constraint its dual value, in cvxpy's conventions
 (the multipliers of the LTV model (9) and of the initial state from the stationarity of the
 Lagrangian in ``dx``, a backward recursion; tested against the cvxpy path in
 ``tests/test_fastpath.py``), so ``dual()``, ``active_constraints()`` and a student's reading of
-``ctrl.du.value`` work as before. The bounds, ``J``, ``J^Delta``, the active sets and the
-reported tube (decision 9) are computed from the arrays at hand, without reading a cvxpy
-value.
+``ctrl.du.value`` work as before. The bounds, ``J``, ``J^Delta`` and the active sets are
+computed from the arrays at hand, without reading a cvxpy value; the reported tube
+(decision 9) is one compiled call (:mod:`~contractive_mpc.fastpath.tubefunction`).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import os
 import numpy as np
 
 from ..fastpath.fastpass import FastPass, PassSolution
+from ..fastpath.tubefunction import TubeFunction
 from ..linearization import Linearization
 
 #: Environment variable that turns the fast route off when set to "0".
@@ -96,6 +98,8 @@ class FastRoute:
         self.fast = FastPass(ctrl.model, ctrl.horizon, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper,
                              cones=self.cones, remainder_M=None if remainder is None else remainder.M,
                              wind_bound=getattr(ctrl, "wind_bound", 0.0), compiled=ctrl.model.compiled)
+        self.tube_function = (TubeFunction(ctrl.model, ctrl.horizon, remainder.M, ctrl.wind_bound,
+                                           compiled=ctrl.model.compiled) if self.tube else None)
         self._cache: tuple | None = None  # (lin, x_ref, u_ref, L_P, PassData) of the last evaluation
         self._refs: tuple | None = None
         self.pending: tuple | None = None  # the last pass the route settled, not yet written (flush)
@@ -121,11 +125,10 @@ class FastRoute:
         -------
         PassData
         """
-        if x_ref is None:
-            x_ref, u_ref = self._refs
-        else:
-            self._refs = (x_ref, u_ref)
-        self.ctrl._update_terminal(lin)  # Sec. 5.1: P at the rollout's terminal heading
+        refs = self._refs if x_ref is None else (x_ref, u_ref)
+        self.ctrl._update_terminal(lin)  # Sec. 5.1: P at the rollout's terminal heading (may write the last pass)
+        self._refs = refs
+        x_ref, u_ref = refs
         L_P = self.ctrl._L_P
         cache = self._cache
         if cache is not None and cache[0] is lin and cache[1] is x_ref and cache[2] is u_ref and cache[3] is L_P:
@@ -133,6 +136,27 @@ class FastRoute:
         data = self.fast.data(lin, x_ref, u_ref, L_P)
         self._cache = (lin, x_ref, u_ref, L_P, data)
         return data
+
+    def applied_tube(self, x, u, d) -> tuple[np.ndarray, np.ndarray] | None:
+        """The reported tube of decision 9 from one call (:mod:`~contractive_mpc.fastpath.tubefunction`).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (nx,)
+        u : numpy.ndarray, shape (N, nu)
+            The applied sequence.
+        d : numpy.ndarray, shape (N, nd)
+
+        Returns
+        -------
+        tuple of numpy.ndarray or None
+            ``(lower, upper)``, each (N + 1, nx); None where the prediction or the tube is not finite
+            (the caller's linearization then raises as it always did).
+        """
+        x_pred, width = self.tube_function(x, u, d)
+        if not (np.isfinite(x_pred).all() and np.isfinite(width).all()):
+            return None
+        return x_pred - width, x_pred + width
 
     # ------------------------------------------------------------------ one pass
     def solve(self, lin: Linearization, x_ref, u_ref, J0: float, J0_delta: float) -> tuple[object, PassSolution] | None:
@@ -186,10 +210,20 @@ class FastRoute:
     def flush(self) -> None:
         """Write the last pass the route settled into the cvxpy objects, once: its Parameters (the class's
         ``set_parameters``), then its solution and multipliers (:meth:`write`)."""
-        if self.pending is not None:
-            (data, sol, bounds, x_ref, u_ref), self.pending = self.pending, None
-            self.ctrl.set_parameters(data.lin, x_ref, u_ref, bounds)
+        if self.pending is None:
+            return
+        (data, sol, bounds, x_ref, u_ref), self.pending = self.pending, None
+        # Written at any later read: set_parameters looks up the pass's own terminal weight (Sec. 5.1) and
+        # fills the caches for its linearization; the controller's state of the moment is put back after.
+        ctrl = self.ctrl
+        saved = (ctrl.P, ctrl._L_P, ctrl._terminal_for, getattr(ctrl, "_tube_cache", None), self._cache, self._refs)
+        try:
+            ctrl.set_parameters(data.lin, x_ref, u_ref, bounds)
             self.write(data, sol, bounds.J0, bounds.J0_delta)
+        finally:
+            ctrl.P, ctrl._L_P, ctrl._terminal_for, tube_cache, self._cache, self._refs = saved
+            if hasattr(ctrl, "_tube_cache"):
+                ctrl._tube_cache = tube_cache
 
     def write(self, data, sol: PassSolution, J0: float, J0_delta: float) -> None:
         """Put a pass's solution and multipliers into the cvxpy Variables and dual values (module docstring).

@@ -187,6 +187,8 @@ class PlainNMPC(ConvexController):
         """
         N, nx = self.horizon, self.model.nx
         self._update_terminal(lin)
+        # Always (not only when P changes): the fast route writes a pass's own P here later (FastRoute.flush).
+        assign(self.L_P, self._L_P)
         assign(self.A_stack, lin.A.reshape(N * nx, nx))
         assign(self.B_stack, lin.B_u.reshape(N * nx, -1))
         assign(self.c, lin.residual)
@@ -204,11 +206,13 @@ class PlainNMPC(ConvexController):
         """Sec. 5.1: ``P`` is recomputed at each sampling instant (here: looked up, once per linearization)."""
         if self._terminal_for is lin:
             return
-        self._terminal_for = lin
         P, L_P = self._terminal_weight(lin.x[-1])
         if P is not self.P:
             self.P, self._L_P = P, L_P
-            assign(self.L_P, L_P)
+            # The Parameter itself, not through ``self.L_P``: that read would write the fast route's last pass,
+            # in the middle of this update (the route writes it later with its own P, FastRoute.flush).
+            assign(self.__dict__["L_P"], L_P)
+        self._terminal_for = lin
 
     # ------------------------------------------------------------------ the cost in numpy
     def bounds_at(self, lin: Linearization, x_ref: np.ndarray, u_ref: np.ndarray) -> PassBounds:
