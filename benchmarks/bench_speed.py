@@ -14,7 +14,7 @@ for a few seconds, later runs load the cache) and every BLAS library pinned to o
 
 A. CPU time (``time.process_time``) and wall time of every control step, at N = 3 and N = 10, for the IPOPT
    baseline (``contractive_mpc/baselines/ipopt.py``), the four algorithms as built by default (the fast route
-   of ``algorithms/fast.py`` where it applies), the same with ``CONTRACTIVE_MPC_FAST=0`` (the cvxpy path, the
+   of ``algorithms/fast.py`` where it applies), the same with ``CONTRACTIVE_MPC_FAST_ROUTE=0`` (the cvxpy path, the
    package before issue 19: "today" of the issue's targets) and plain NMPC at N = 15: full 350-step runs (35 s
    of flight), the first ``WARMUP`` steps excluded (terminal weights of new headings, first solves). Per run
    the median, the mean and the 90th percentile of the steps; of ``ROUNDS`` runs taken in turn (round-robin,
@@ -84,24 +84,24 @@ class Timed:
 
 
 def make(name: str, model, sc, N: int, fast: bool = True):
-    """A controller as built by default; ``fast=False``: with ``CONTRACTIVE_MPC_FAST=0`` (the cvxpy path)."""
+    """A controller as built by default; ``fast=False``: with ``CONTRACTIVE_MPC_FAST_ROUTE=0`` (the cvxpy path)."""
     from contractive_mpc import ALGORITHMS as CLASSES
-    from contractive_mpc.algorithms.fast import FAST_ENV
+    from contractive_mpc.algorithms.fast import ROUTE_ENV
     from contractive_mpc.baselines.ipopt import IpoptNMPC
 
     if name == "ipopt":
         return IpoptNMPC(model, sc.Q, sc.R, horizon=N)
     kwargs = {"wind_bound": sc.wind_bound} if name in ("tube", "iterated") else {}
-    saved = os.environ.get(FAST_ENV)
-    os.environ[FAST_ENV] = "1" if fast else "0"
+    saved = os.environ.get(ROUTE_ENV)
+    os.environ[ROUTE_ENV] = "1" if fast else "0"
     try:
         ctrl = CLASSES[name](model, sc.Q, sc.R, horizon=N, **kwargs)
         ctrl.fast_route()  # the route is decided now, under this setting
     finally:
         if saved is None:
-            os.environ.pop(FAST_ENV)
+            os.environ.pop(ROUTE_ENV)
         else:
-            os.environ[FAST_ENV] = saved
+            os.environ[ROUTE_ENV] = saved
     return ctrl
 
 

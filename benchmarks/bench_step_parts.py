@@ -14,7 +14,7 @@ inside another is counted in both, so the rows overlap (``solve_pass`` holds the
 holds the cone solve). Printed: CPU per step, calls per step and CPU per call of each part, the step's total,
 and one pass on the fast route without its cone solve (issue 19's target: <= 100 us at N = 3): the
 linearization, the bounds and ``solve_pass`` of a pass, less the cone solves, per pass. ``--cvxpy`` measures
-the cvxpy path instead (``CONTRACTIVE_MPC_FAST=0``). The wrappers themselves cost about 1 us a call. The
+the cvxpy path instead (``CONTRACTIVE_MPC_FAST_ROUTE=0``). The wrappers themselves cost about 1 us a call. The
 script asserts nothing.
 """
 
@@ -78,9 +78,9 @@ def measure(N: int, bounds: str, n_steps: int, fast: bool = True):
     try:
         import os
 
-        from contractive_mpc.algorithms.fast import FAST_ENV
+        from contractive_mpc.algorithms.fast import ROUTE_ENV
 
-        os.environ[FAST_ENV] = "1" if fast else "0"
+        os.environ[ROUTE_ENV] = "1" if fast else "0"
         sc = climb_forward_land(0)
         model = DiscreteModel(Quadcopter(), compiled=True)
         ctrl = IteratedRobustNMPC(model, sc.Q, sc.R, horizon=N, wind_bound=sc.wind_bound, bounds=bounds)
@@ -109,7 +109,7 @@ def per_pass(cpu, calls) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 steps, N = 3 only")
-    parser.add_argument("--cvxpy", action="store_true", help="the cvxpy path (CONTRACTIVE_MPC_FAST=0)")
+    parser.add_argument("--cvxpy", action="store_true", help="the cvxpy path (CONTRACTIVE_MPC_FAST_ROUTE=0)")
     args = parser.parse_args()
 
     from contractive_mpc.threads import pin_blas_threads

@@ -22,6 +22,7 @@ from conftest import make_controller as make
 from contractive_mpc.algorithms.backends import CompilationError, CompiledProblem, DirectSolve
 from contractive_mpc.algorithms.backends.condensing import CondensingPlan, DaqpCondensed
 from contractive_mpc.algorithms.backends.inplace import IN_PLACE_SOLVERS, DaqpInPlace
+from contractive_mpc.algorithms.fast import ROUTE_ENV
 from contractive_mpc.errors import InvalidInputError
 from contractive_mpc.simulation import simulate
 
@@ -37,6 +38,13 @@ STATES = {
     "far": (40, [-1.5, 2.0, -1.0], [0.8, -0.5, 0.4], [0.2, -0.15, 0.5]),
     "landing": (330, [0.5, -0.4, 0.8], [-0.3, 0.2, -0.6], [-0.1, 0.1, -0.3]),
 }
+
+
+
+@pytest.fixture(autouse=True)
+def cvxpy_path(monkeypatch):
+    """These tests are of the condensed backend of the cvxpy path: the fast route (decision 17) stays off."""
+    monkeypatch.setenv(ROUTE_ENV, "0")
 
 
 def instant(scenario, N, state):

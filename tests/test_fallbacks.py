@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from contractive_mpc import DiscreteModel, PlainNMPC, Quadcopter
-from contractive_mpc.algorithms.fast import FAST_ENV
+from contractive_mpc.algorithms.fast import ROUTE_ENV
 from contractive_mpc.baselines import IpoptNMPC
 from contractive_mpc.scenarios import climb_forward_land
 from contractive_mpc.simulation import simulate
@@ -50,7 +50,7 @@ def assert_falls_back_at(result, steps):
 
 def test_the_direct_backend_falls_back_when_the_solver_raises(setting, monkeypatch):
     model, sc = setting
-    monkeypatch.setenv(FAST_ENV, "0")  # the cvxpy path's direct backend (the fast route has its own test below)
+    monkeypatch.setenv(ROUTE_ENV, "0")  # the cvxpy path's direct backend (the fast route has its own test below)
     ctrl = PlainNMPC(model, sc.Q, sc.R)
     assert ctrl.backend == "direct"
     adapter = ctrl._backend_impl.adapter  # the solver driven in place (backends/inplace.py)

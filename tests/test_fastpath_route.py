@@ -1,6 +1,6 @@
 """The fast route behind ``solve_pass`` (contractive_mpc/algorithms/fast.py) against the cvxpy path it replaces.
 
-Closed loops of every algorithm with the fast route and with ``CONTRACTIVE_MPC_FAST=0`` (the cvxpy path):
+Closed loops of every algorithm with the fast route and with ``CONTRACTIVE_MPC_FAST_ROUTE=0`` (the cvxpy path):
 the same steps to the cone solver's tolerance, the same RMS error to 1e-6 m; after a step the cvxpy
 objects (Variables, dual values of every group) hold what the cvxpy path leaves there; and the route is
 taken exactly when the docs say (the package's classes, no constraint of yours, the default solvers).
@@ -14,14 +14,14 @@ import pytest
 from conftest import make_controller
 
 import contractive_mpc as cm
-from contractive_mpc.algorithms.fast import FAST_ENV, ineligibility
+from contractive_mpc.algorithms.fast import ROUTE_ENV, ineligibility
 from contractive_mpc.simulation import simulate
 
 STEPS = 40
 
 
 def build(name, model, scenario, monkeypatch, fast: bool, **kwargs):
-    monkeypatch.setenv(FAST_ENV, "1" if fast else "0")
+    monkeypatch.setenv(ROUTE_ENV, "1" if fast else "0")
     return make_controller(name, model, scenario, **kwargs)
 
 
@@ -215,7 +215,7 @@ def test_reported_tube_of_one_call_equals_the_linearization_route(scenario_name,
 
 
 def test_the_route_is_taken_exactly_when_documented(model, climb, monkeypatch):
-    monkeypatch.setenv(FAST_ENV, "1")
+    monkeypatch.setenv(ROUTE_ENV, "1")
     assert ineligibility(make_controller("iterated", model, climb)) is None
     assert ineligibility(make_controller("iterated", model, climb, solver="CLARABEL", qp_solver="DAQP")) is None
     assert ineligibility(make_controller("plain", model, climb, solver="DAQP")) is None
@@ -234,5 +234,5 @@ def test_the_route_is_taken_exactly_when_documented(model, climb, monkeypatch):
     res = _step_at(ctrl, climb)  # the cvxpy path solves it, with the user's group
     assert ctrl.fast_route() is None and res.status == "optimal"
     assert all(p in ("qp", "socp") for p in res.iteration_paths)
-    monkeypatch.setenv(FAST_ENV, "0")
-    assert FAST_ENV in ineligibility(make_controller("plain", model, climb))
+    monkeypatch.setenv(ROUTE_ENV, "0")
+    assert ROUTE_ENV in ineligibility(make_controller("plain", model, climb))

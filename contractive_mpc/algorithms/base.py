@@ -396,7 +396,7 @@ class ConvexController:
         Returns
         -------
         dict
-            Stored in :attr:`PassOutcome.fields`; those named like a :class:`SolveResult` field
+            Stored in ``PassOutcome.fields``; those named like a :class:`SolveResult` field
             reach the instant's result.
         """
         return {}

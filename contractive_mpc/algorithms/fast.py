@@ -11,8 +11,9 @@ matrices grow as N^3, docs/design.md), with no constraint of yours (``add_constr
 default solvers (DAQP on the condensed QP; with cones, DAQP screening in front of CLARABEL:
 what ``"auto"`` picks up to ``DENSE_QP_LIMIT``, named or not), no solver options and the
 direct backend. Anything else
-takes the cvxpy path of :mod:`.backends`, unchanged. ``CONTRACTIVE_MPC_FAST=0`` in the
-environment turns the route off (to compare the two).
+takes the cvxpy path of :mod:`.backends`, unchanged. ``CONTRACTIVE_MPC_FAST_ROUTE=0`` in the
+environment turns the route off (to compare the two; ``CONTRACTIVE_MPC_FAST`` is another switch,
+the lessons' shortened runs).
 
 What it does
 ------------
@@ -47,7 +48,7 @@ from ..fastpath.tubefunction import TubeFunction
 from ..linearization import Linearization
 
 #: Environment variable that turns the fast route off when set to "0".
-FAST_ENV = "CONTRACTIVE_MPC_FAST"
+ROUTE_ENV = "CONTRACTIVE_MPC_FAST_ROUTE"
 
 #: The solver (and screening QP solver) the route stands for, by whether the problem has cones.
 ROUTE_SOLVERS = {False: ("DAQP", None), True: ("CLARABEL", "DAQP")}
@@ -64,8 +65,8 @@ def ineligibility(ctrl) -> str | None:
     -------
     str or None
     """
-    if os.environ.get(FAST_ENV, "1").strip() == "0":
-        return f"{FAST_ENV}=0"
+    if os.environ.get(ROUTE_ENV, "1").strip() == "0":
+        return f"{ROUTE_ENV}=0"
     cones = type(ctrl).__dict__.get("fast_cones")
     if cones is None:
         return f"{type(ctrl).__name__} is not one of the package's problem classes"
@@ -280,4 +281,4 @@ class FastRoute:
                 groups[label][0].save_dual_value(2.0 * np.sqrt(bound) * lam)
 
 
-__all__ = ["FAST_ENV", "ROUTE_SOLVERS", "FastRoute", "ineligibility"]
+__all__ = ["ROUTE_ENV", "ROUTE_SOLVERS", "FastRoute", "ineligibility"]
