@@ -204,29 +204,27 @@ display(figures.sec53_cost_figure(sec53))
 # %% [markdown]
 # "ratio" is the mean CPU per step over the iterated controller's at $N = 3$ with 3 passes (the paper's
 # controller); "iter." is the passes per step for the package's controllers and the Newton iterations for
-# IPOPT. Measured on the whole maneuver (400 steps; a 2-core host shared with other jobs, load 3-5; the
+# IPOPT. Measured on the whole maneuver (400 steps; a 2-core host shared with another job, load 1.4-2; the
 # ratios, not the milliseconds, are what carries over to another machine; `figures/sec53_cost.png` is this
 # run):
 #
 # | controller | N | RMS error | CPU ms per step, mean | median | p90 | mean, ratio to iterated N = 3 | rollouts / stage Jacobians | passes by route (qp, sqp, socp) |
 # |---|---:|---:|---:|---:|---:|---:|---:|---|
-# | plain NMPC (14) | 3 | 1.054 m | 0.68 | 0.66 | 0.75 | 0.41 | 1 / 3 | 1, 0, 0 |
-# | plain NMPC (14) | 5 | 0.800 m | 0.68 | 0.65 | 0.77 | 0.41 | 1 / 5 | 1, 0, 0 |
-# | plain NMPC (14) | 10 | 0.384 m | 0.95 | 0.92 | 1.05 | 0.58 | 1 / 10 | 1, 0, 0 |
-# | plain NMPC (14) | 15 | 0.173 m | 1.27 | 1.23 | 1.39 | 0.77 | 1 / 15 | 1, 0, 0 |
-# | plain NMPC (14) | 20 | 0.204 m | 1.55 | 1.41 | 1.68 | 0.95 | 1 / 20 | 1, 0, 0 |
-# | iterated robust NMPC, 1 pass | 3 | 1.054 m | 0.92 | 0.88 | 1.03 | 0.56 | 2 / 6 | 1, 0, 0 |
-# | iterated robust NMPC, 2 passes | 3 | 0.240 m | 1.16 | 1.12 | 1.29 | 0.71 | 3 / 9 | 2, 0, 0 |
-# | iterated robust NMPC, 3 passes (Algorithm 2) | 3 | 0.236 m | 1.63 | 1.65 | 1.89 | 1 | 4 / 12 | 2.43, 0.57, 0 |
-# | tube robust NMPC | 3 | 1.054 m | 0.79 | 0.76 | 0.92 | 0.48 | 2 / 6 | 1, 0, 0 |
-# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | 11.6 | 11.5 | 12.2 | 7.1 | - (6.0 iterations) | - |
-# | CasADi + IPOPT (the full NLP) | 10 | 0.112 m | 36.8 | 35.2 | 41.2 | 22.5 | - (6.3 iterations) | - |
-# | Cannon et al. | 3 | 0.244 m | 48.7 | 48.8 | 52.7 | 29.8 | 4 / 12 | 0, 0, 4 |
+# | plain NMPC (14) | 3 | 1.054 m | 0.56 | 0.53 | 0.65 | 0.40 | 1 / 3 | 1, 0, 0 |
+# | plain NMPC (14) | 5 | 0.800 m | 0.56 | 0.53 | 0.67 | 0.41 | 1 / 5 | 1, 0, 0 |
+# | plain NMPC (14) | 10 | 0.384 m | 0.82 | 0.79 | 0.93 | 0.60 | 1 / 10 | 1, 0, 0 |
+# | plain NMPC (14) | 15 | 0.173 m | 1.34 | 1.28 | 1.51 | 0.97 | 1 / 15 | 1, 0, 0 |
+# | plain NMPC (14) | 20 | 0.204 m | 1.64 | 1.47 | 1.85 | 1.19 | 1 / 20 | 1, 0, 0 |
+# | iterated robust NMPC, 1 pass | 3 | 1.054 m | 0.68 | 0.65 | 0.77 | 0.49 | 1 / 3 | 1, 0, 0 |
+# | iterated robust NMPC, 2 passes | 3 | 0.240 m | 0.93 | 0.89 | 1.07 | 0.68 | 2 / 6 | 2, 0, 0 |
+# | iterated robust NMPC, 3 passes (Algorithm 2) | 3 | 0.236 m | 1.38 | 1.34 | 1.64 | 1 | 3 / 9 | 2.43, 0.57, 0 |
+# | tube robust NMPC | 3 | 1.054 m | 0.52 | 0.50 | 0.56 | 0.38 | 1 / 3 | 1, 0, 0 |
+# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | 12.0 | 11.8 | 12.8 | 8.7 | - (6.0 iterations) | - |
+# | CasADi + IPOPT (the full NLP) | 10 | 0.112 m | 37.9 | 36.0 | 45.5 | 27.5 | - (6.3 iterations) | - |
+# | Cannon et al. | 3 | 0.244 m | 50.6 | 50.1 | 55.8 | 36.8 | 4 / 12 | 0, 0, 4 |
 #
-# A second full run on the same host, busier (another job of ours beside it), gave the same picture:
-# iterated over plain $N = 15$ 1.28 (1.29 here), 2 passes over plain $N = 15$ 0.94 (0.91), IPOPT $N = 3$ over
-# the iterated step 6.8 (7.1). The robust controllers linearize one rollout more than they make passes: the reported tube (20) of
-# the applied sequence (`docs/design.md`, decision 9).
+# The robust controllers linearize one rollout per pass; the reported tube (20) of the applied sequence
+# (`docs/design.md`, decision 9) comes with the fast route's one compiled call.
 #
 # What holds of Sec. 5.3, from these numbers:
 #
@@ -234,22 +232,21 @@ display(figures.sec53_cost_figure(sec53))
 #   match the iterated controller (the rule above: RMS within 2 %). The iterated controller stopped after
 #   one pass is plain NMPC (the same 1.054 m: at a first pass (15) and (21) do not bind); the second pass is
 #   what gains the factor, the third adds 2 % of accuracy.
-# - **The cost half holds only with two passes.** With the paper's three passes the iterated step at
-#   $N = 3$ costs 1.29 times plain NMPC at $N = 15$ (mean CPU; it was 3.9 times before the fast route of
-#   issue 19): four rollouts with their Jacobians, three QPs of 12 variables and, at 19 % of its passes, a
-#   cone program, against one rollout of 15 stages and one QP of 60 variables. Stopped after two passes, as
-#   the paper suggests it could be, it flies 0.240 m, within the 2 % of the three-pass controller, at 0.91
-#   times plain NMPC $N = 15$'s cost (0.94 in the second run): cheaper by 6-9 %, a margin both runs show but small enough
-#   to call the two steps about equal in cost. Plain NMPC at $N = 15$ is still more accurate (0.173 m).
-# - **Against the full NLP it holds clearly**: IPOPT at $N = 3$ (same accuracy, 0.244 m) costs 7.1 times the
+# - **The cost half: about equal with three passes, cheaper with two.** With the paper's three passes the
+#   iterated step at $N = 3$ costs 1.03 times plain NMPC at $N = 15$ in this run (mean CPU; 3.9 times before
+#   the fast route of issue 19; `benchmarks/bench_speed.py`, which times each controller alone, finds 1.2-1.3):
+#   three rollouts with their Jacobians, three QPs of 12 variables and, at 19 % of its passes, a cone program,
+#   against one rollout of 15 stages and one QP of 60 variables. Stopped after two passes, as the paper
+#   suggests it could be, it flies 0.240 m, within the 2 % of the three-pass controller, at 0.69 times plain
+#   NMPC $N = 15$'s cost. Plain NMPC at $N = 15$ is still more accurate (0.173 m).
+# - **Against the full NLP it holds clearly**: IPOPT at $N = 3$ (same accuracy, 0.244 m) costs 8.7 times the
 #   iterated step (the target of issue 19 is 10 times; not met on this run).
-# - **Cannon et al.'s algorithm is 30 times dearer, not "three or four"**: its tube adds $N n_x = 36$
+# - **Cannon et al.'s algorithm is 37 times dearer, not "three or four"**: its tube adds $N n_x = 36$
 #   second-order cones that bind at every solve, so each of its 4 passes is a cone program for Clarabel (no
 #   pass is settled by the QP).
 #
-# The step is still being optimized (issue 19, items 1-3 and 5, `benchmarks/`), so the milliseconds and the
-# ratios of the package's controllers may move; the accuracies and the counts will not. Question 4 asks why
-# a pass costs what it costs.
+# The milliseconds are this host's in one run; the accuracies and the counts do not depend on it. Question 4
+# asks why a pass costs what it costs.
 #
 # A caution about the baseline: Cannon et al.'s controller as implemented here is fragile. With the reference
 # times of the loop written `Ts * (k + i)` instead of `k * Ts + Ts * i` (the same numbers up to the last bit)
@@ -465,7 +462,7 @@ if n_steps == scenario.n_steps:                                                 
     assert match["peer_N"] == 15
 row = {label: i for i, label in enumerate(labels)}                                # counts, which no load changes:
 assert sec53["qp"][row["Cannon et al., N = 3"]] == 0                               # a cone program at each pass
-assert sec53["linearizations"][reference] == sec53["iterations"][reference] + 1      # passes and the reported tube
+assert sec53["linearizations"][reference] == sec53["iterations"][reference]      # one rollout a pass (the tube: compiled)
 assert sec53["stages"][row["plain NMPC, N = 15"]] == 15
 assert sec53["rms"][reference] < 0.35 * sec53["rms"][row["plain NMPC, N = 3"]]       # the accuracy half, in one run
 assert np.all(sec53["rms"] < 1.5) and np.all(sec53["fallbacks"] == 0)

@@ -213,15 +213,15 @@ def test_sec53_builder_writes_the_png_and_every_controller(sec53):
 
 def test_sec53_counts_are_what_each_algorithm_computes(sec53):
     # Counted, not timed. Plain NMPC (14): one rollout of N stages and one QP per step. Algorithm 2: one
-    # rollout per pass plus the one of the reported tube (decision 9), at most max_iterations passes, each a
-    # QP or a cone solve. IPOPT linearizes no rollout of the model (its Jacobians are CasADi's, inside the NLP).
+    # rollout per pass (the reported tube of decision 9 comes with the fast route's one compiled call,
+    # fastpath/tubefunction.py, not from another rollout), at most max_iterations passes, each a QP or a cone solve. IPOPT linearizes no rollout of the model (its Jacobians are CasADi's, inside the NLP).
     _, _, d = sec53
     for i, f in enumerate(str(f) for f in d["family"]):
         routes = d["qp"][i] + d["sqp"][i] + d["socp"][i]
         if f == "plain":
             assert d["linearizations"][i] == 1 and d["stages"][i] == d["horizons"][i] and d["qp"][i] == 1
         elif f in ("iterated", "tube"):
-            assert d["linearizations"][i] == pytest.approx(d["iterations"][i] + 1, abs=1e-12)
+            assert d["linearizations"][i] == pytest.approx(d["iterations"][i], abs=1e-12)
             assert d["stages"][i] == pytest.approx(d["horizons"][i] * d["linearizations"][i], abs=1e-12)
             assert 1 <= d["iterations"][i] <= d["max_passes"][i]
             assert routes == pytest.approx(d["iterations"][i], abs=1e-12)

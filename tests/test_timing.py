@@ -36,8 +36,9 @@ def test_lockstep_flies_simulate_s_loop_and_counts_what_a_step_computes(setting)
     p, it = log["plain"], log["iterated"]
     # plain NMPC (14): one rollout of N stages and one QP per step
     assert np.all(p["linearizations"] == 1) and np.all(p["stages"] == 4) and np.all(p["qp"] == 1)
-    # Algorithm 2: one rollout per pass and one for the reported tube (decision 9), each pass by one route
-    assert np.all(it["linearizations"] == it["iterations"] + 1) and np.all(it["stages"] == 3 * it["linearizations"])
+    # Algorithm 2 on the fast route: one rollout per pass (the reported tube of decision 9 comes from the
+    # compiled tube function, not from another rollout), each pass by one route
+    assert np.all(it["linearizations"] == it["iterations"]) and np.all(it["stages"] == 3 * it["linearizations"])
     assert np.all(it["qp"] + it["sqp"] + it["socp"] == it["iterations"])
     assert all(v.shape == (K,) for v in (p["cpu"], it["cpu"])) and np.all(p["cpu"] >= 0)
     # The same closed loop as simulate's (the same reference times, footnote 1's wind estimate).
