@@ -214,7 +214,8 @@ def test_sec53_builder_writes_the_png_and_every_controller(sec53):
 def test_sec53_counts_are_what_each_algorithm_computes(sec53):
     # Counted, not timed. Plain NMPC (14): one rollout of N stages and one QP per step. Algorithm 2: one
     # rollout per pass (the reported tube of decision 9 comes with the fast route's one compiled call,
-    # fastpath/tubefunction.py, not from another rollout), at most max_iterations passes, each a QP or a cone solve. IPOPT linearizes no rollout of the model (its Jacobians are CasADi's, inside the NLP).
+    # fastpath/tubefunction.py, not from another rollout), at most max_iterations passes, each a QP or a cone
+    # solve. IPOPT linearizes no rollout of the model (its Jacobians are CasADi's, inside the NLP).
     _, _, d = sec53
     for i, f in enumerate(str(f) for f in d["family"]):
         routes = d["qp"][i] + d["sqp"][i] + d["socp"][i]
