@@ -9,6 +9,14 @@ runs the virtual machine while one worker thread compiles it; ``True`` compiles 
 A call goes through a ``casadi.FunctionBuffer`` (one per thread): the caller's numpy arrays
 are read and written in place, each pointer set from Python at about 1 us, so the fast
 path's functions take few, flat arguments.
+
+The code compiled is that of :func:`scalar_form`: the function expanded to scalar
+expressions (CasADi's SX graph, straight-line C) with the argument entries known to be zero
+(the structural zeros of the Jacobians (11), the zeros of the weights' factors and of the
+remainder bound) entering as zeros, so that no product with them is computed. Their values
+stay arguments: one library serves every weight with the same zero pattern. (The MX graph
+compiles to calls of CasADi's dense and sparse kernels; its pass function took 4.5x the
+time of the scalar form, docs/design.md, decision 17.)
 """
 
 from __future__ import annotations
@@ -17,12 +25,67 @@ import os
 import threading
 
 import casadi as ca
+import numpy as np
 
 from ..errors import InvalidInputError
 
 #: As for :class:`~contractive_mpc.discretization.DiscreteModel`: compiled C when cached (else compiled
 #: in the background meanwhile, "auto"), compiled and waited for (True), the virtual machine (False).
 COMPILED_MODES = ("auto", True, False)
+
+
+def scalar_form(fn: ca.Function, nonzero=None) -> ca.Function:
+    """``fn`` as scalar expressions (SX), with the argument entries that are always zero entering as zeros.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An MX or SX function of dense vector arguments.
+    nonzero : sequence of (numpy.ndarray of bool or None), optional
+        Per argument, which entries may be nonzero (None: all); an entry marked False must
+        be zero at every call (its value is not read). The pattern is part of the function,
+        hence of its cache key (:func:`contractive_mpc.codegen.cache_key`).
+
+    Returns
+    -------
+    casadi.Function
+        Same name, arguments and outputs; the same values wherever the zeros hold.
+    """
+    sx = fn.expand() if fn.is_a("MXFunction") else fn
+    if nonzero is None:
+        return sx
+    args, inputs = [], []
+    for i, mask in enumerate(nonzero):
+        sym = ca.SX.sym(fn.name_in(i), fn.sparsity_in(i))
+        inputs.append(sym)
+        if mask is None:
+            args.append(sym)
+            continue
+        mask = np.asarray(mask, dtype=bool).ravel()
+        if mask.size != sym.numel():
+            raise InvalidInputError(f"nonzero[{i}]: expected {sym.numel()} entries, got {mask.size}")
+        # A product with the constant 0 is folded away by CasADi's SX simplification (0 * a = 0, a + 0 = a).
+        args.append(sym * ca.DM(mask.astype(float)))
+    return ca.Function(fn.name(), inputs, sx.call(args), fn.name_in(), fn.name_out())
+
+
+def structural_nonzeros(fn: ca.Function, output: int = 0) -> np.ndarray:
+    """Which entries of an SX function's (dense) output are not identically zero, symbolically.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX function (e.g. from :func:`scalar_form`).
+    output : int, optional
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        One entry per element of the output, column-major.
+    """
+    syms = [ca.SX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+    out = ca.densify(fn.call(syms)[output])
+    return np.array([not out.nz[k].is_zero() for k in range(out.nnz())], dtype=bool)
 
 
 class Buffer:
@@ -39,12 +102,14 @@ class CompiledFunction:
     Parameters
     ----------
     fn : casadi.Function
-        The function (its own virtual-machine form).
+        The function, evaluated (by the virtual machine and compiled) in its :func:`scalar_form`.
     key : int
         The number the cache key adds to the function's serialization (the horizon).
     compiled : {"auto", True, False}
     what : str
         The function's name in notices.
+    nonzero : sequence, optional
+        As for :func:`scalar_form`.
 
     Attributes
     ----------
@@ -52,9 +117,10 @@ class CompiledFunction:
         ``"compiled"``, ``"vm"`` or ``"vm, compiling"``.
     """
 
-    def __init__(self, fn: ca.Function, key: int, compiled="auto", what: str = "function"):
+    def __init__(self, fn: ca.Function, key: int, compiled="auto", what: str = "function", nonzero=None):
         if not (compiled is True or compiled is False or (isinstance(compiled, str) and compiled == "auto")):
             raise InvalidInputError(f"compiled: expected 'auto', True or False, got {compiled!r}")
+        fn = scalar_form(fn, nonzero)
         self.vm, self.key, self.what = fn, int(key), what
         self.fn, self.mode, self._pending = fn, "vm", None
         self._local = threading.local()
@@ -124,4 +190,4 @@ class CompiledFunction:
         return buffer, False
 
 
-__all__ = ["COMPILED_MODES", "Buffer", "CompiledFunction"]
+__all__ = ["COMPILED_MODES", "Buffer", "CompiledFunction", "scalar_form", "structural_nonzeros"]

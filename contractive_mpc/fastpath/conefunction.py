@@ -83,6 +83,9 @@ class ConeFunction:
         Horizon and sizes of the model.
     compiled : {"auto", True, False}
         As for :class:`DiscreteModel` (:mod:`.compiled`).
+    data_nonzero : numpy.ndarray of bool, optional
+        Which entries of the pass's output vector may be nonzero
+        (:attr:`.passdata.PassFunction.nonzero_out`); compiled in as zeros (:func:`.compiled.scalar_form`).
 
     Notes
     -----
@@ -90,9 +93,10 @@ class ConeFunction:
     buffer, and returns views of it, valid until the next call.
     """
 
-    def __init__(self, N: int, nx: int, nu: int, nd: int, compiled="auto"):
+    def __init__(self, N: int, nx: int, nu: int, nd: int, compiled="auto", data_nonzero=None):
         self.n = N * nu
-        self.compiled = CompiledFunction(build_cone_function(N, nx, nu, nd), N, compiled, "cone function")
+        self.compiled = CompiledFunction(build_cone_function(N, nx, nu, nd), N, compiled, "cone function",
+                                         nonzero=None if data_nonzero is None else (data_nonzero, None))
         self._data = None
 
     @property

@@ -117,7 +117,8 @@ class FastPass:
         self.function = PassFunction(model, horizon, L_Q, L_R, u_lower, u_upper, remainder_M=remainder_M,
                                      wind_bound=wind_bound, compiled=compiled)
         compiled_cones = cones and self.horizon <= CONE_FUNCTION_MAX_HORIZON
-        self.evaluate = ConeFunction(self.horizon, model.nx, model.nu, model.nd, compiled) if compiled_cones else None
+        self.evaluate = (ConeFunction(self.horizon, model.nx, model.nu, model.nd, compiled,
+                                      data_nonzero=self.function.nonzero_out) if compiled_cones else None)
         self.screen_rtol = float(screen_rtol)
         self.daqp_settings = {"primal_tol": conesolve.BOX_TOL, **(daqp_settings or {})}
         self.cone_iterations = int(cone_iterations)

@@ -52,7 +52,7 @@ import numpy as np
 from ..discretization import DiscreteModel
 from ..errors import InvalidInputError
 from ..linearization import Linearization
-from .compiled import CompiledFunction
+from .compiled import CompiledFunction, structural_nonzeros
 
 
 @dataclass
@@ -128,6 +128,33 @@ def remainder_blocks(M: np.ndarray, nx: int, nd: int) -> tuple[np.ndarray, np.nd
 #: The per-call arguments of the pass function, in order, and the controller's constants (set once).
 ARGUMENTS = ("x", "A", "B_u", "B_d", "u", "d", "x_ref", "u_ref", "L_P")
 CONSTANTS = ("L_Q", "L_R", "u_lower", "u_upper", "wind_bound", "half_xx", "half_cross", "half_dd")
+
+
+def jacobian_nonzeros(model: DiscreteModel, N: int) -> dict[str, np.ndarray]:
+    """Which entries of ``A, B_u, B_d`` (11) may be nonzero: the structural pattern of the rollout function.
+
+    Parameters
+    ----------
+    model : DiscreteModel
+    N : int
+        Horizon.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray of bool
+        ``"A"``, ``"B_u"``, ``"B_d"``, of shapes (N, nx, nx), (N, nx, nu), (N, nx, nd): the
+        entries the rollout Jacobians can write (:meth:`DiscreteModel.rollout_jacobians` leaves
+        the others at 0).
+    """
+    fn, nx = model.rollout_function(N), model.nx
+    out = {}
+    for k, (name, cols) in enumerate((("A", nx), ("B_u", model.nu), ("B_d", model.nd)), start=1):
+        mask = np.zeros((N, nx, cols), dtype=bool)
+        rows, stacked = (np.asarray(v, dtype=np.int64) for v in fn.sparsity_out(k).get_triplet())
+        if cols:
+            mask[stacked // cols, rows, stacked % cols] = True
+        out[name] = mask
+    return out
 
 
 def _argument_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...]]:
@@ -338,7 +365,14 @@ class PassFunction:
             self._layout.append((name, offset, size, shape))
             offset += size
         self._out_size = offset
-        self.compiled = CompiledFunction(build_pass_function(N, nx, nu, nd), N, compiled, "pass function")
+        # The zeros compiled in (compiled.scalar_form): the Jacobians' structural zeros and the constants' zeros.
+        jac = jacobian_nonzeros(model, N)
+        p_nonzero = np.concatenate([jac[k].ravel() if k in jac else np.ones(size, dtype=bool)
+                                    for k, size in zip(ARGUMENTS, self._sizes, strict=True)])
+        self.compiled = CompiledFunction(build_pass_function(N, nx, nu, nd), N, compiled, "pass function",
+                                         nonzero=(p_nonzero, self._constants != 0.0))
+        #: Which entries of the output vector are not identically zero (the cone function's zeros).
+        self.nonzero_out = structural_nonzeros(self.compiled.vm)
 
     @property
     def mode(self) -> str:
@@ -380,6 +414,7 @@ class PassFunction:
 
 
 __all__ = [
-    "ARGUMENTS", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "output_shapes", "remainder_blocks",
+    "ARGUMENTS", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "jacobian_nonzeros", "output_shapes",
+    "remainder_blocks",
     "split_vector", "tube_widths",
 ]

@@ -79,7 +79,8 @@ class TubeFunction:
         blocks = remainder_blocks(np.asarray(remainder_M, dtype=float), nx, nd)
         self._constants = np.concatenate([[float(wind_bound)], *(b.ravel() for b in blocks)])
         self._p_size = nx + N * (model.nu + nd)
-        self.compiled = CompiledFunction(build_tube_function(model, N), N, compiled, "tube function")
+        self.compiled = CompiledFunction(build_tube_function(model, N), N, compiled, "tube function",
+                                         nonzero=(None, self._constants != 0.0))
 
     def __call__(self, x, u, d) -> tuple[np.ndarray, np.ndarray]:
         """The prediction from ``x`` under ``u`` and ``d`` and the tube half-widths along it.
