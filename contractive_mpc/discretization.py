@@ -118,25 +118,29 @@ class _StackedCall:
 
     The CasADi function returns ``X`` as an (nx, N) matrix and each Jacobian as the
     horizontal stack of N blocks, column-major, with structural zeros left out. In C order
-    an (nx, N) column-major matrix is the (N, nx) array the package uses, so ``X`` is
-    written straight into the caller's array; the Jacobians' nonzeros are scattered into
-    (N, nx, ncols) arrays by index maps computed once from the sparsity patterns.
+    an (nx, N) column-major matrix is the (N, nx) array the package uses. The outputs are
+    written into one vector the buffer owns (its pointers set once); a call copies ``X`` out
+    and scatters the Jacobians' nonzeros into one new zero vector, by one index map computed
+    once from the sparsity patterns, whose (N, nx, ncols) views are returned.
 
     One buffer per Python thread (creating one costs about 3.5 us, a tenth of a compiled
-    N = 3 call); every call sets all its pointers before it runs, and every returned array
-    is new (callers keep them, e.g. one
+    N = 3 call); every call sets its three argument pointers before it runs, and every
+    returned array is new (callers keep them, e.g. one
     :class:`~contractive_mpc.linearization.Linearization` per pass of Algorithm 2).
     """
 
     def __init__(self, fn: ca.Function, n: int, nx: int, cols: tuple[int, int, int], mode: str):
         self.fn, self.mode = fn, mode
         self._local = threading.local()
-        out0 = fn.sparsity_out(0)
-        self.direct = out0.is_dense()  # X in place; a structurally sparse X is scattered like the rest
         self.nnz = [fn.sparsity_out(k).nnz() for k in range(fn.n_out())]
         self.shapes = [(n, nx, c) for c in cols]
-        self.scatter = [self._destinations(fn.sparsity_out(k + 1), nx, c) for k, c in enumerate(cols)]
-        self.x_dest = None if self.direct else self._destinations(out0, nx, 1)
+        self.sizes = [n * nx * c for c in cols]
+        # Where each Jacobian nonzero goes in the one vector of the three (N, nx, ncols) arrays, in order.
+        offsets = np.cumsum([0, *self.sizes[:-1]])
+        self.scatter = np.concatenate([offset + self._destinations(fn.sparsity_out(k + 1), nx, c)
+                                       for k, (c, offset) in enumerate(zip(cols, offsets, strict=True))])
+        out0 = fn.sparsity_out(0)
+        self.x_dest = None if out0.is_dense() else self._destinations(out0, nx, 1)  # a sparse X is scattered too
 
     @staticmethod
     def _destinations(sp: ca.Sparsity, nx: int, cols: int) -> np.ndarray:
@@ -147,30 +151,36 @@ class _StackedCall:
         stage, col = np.divmod(stacked, cols)
         return stage * nx * cols + rows * cols + col
 
+    def _buffer(self):
+        """This thread's ``(buf, run, nonzeros of X, nonzeros of the Jacobians)``, the outputs' pointers set."""
+        state = getattr(self._local, "buffer", None)
+        if state is None:
+            buf, run = self.fn.buffer()
+            out = np.empty(sum(self.nnz))
+            start = 0
+            for i, k in enumerate(self.nnz):
+                buf.set_res(i, memoryview(out[start:start + k]))
+                start += k
+            state = self._local.buffer = (buf, run, out[:self.nnz[0]], out[self.nnz[0]:])
+        return state
+
     def __call__(self, a0: np.ndarray, a1: np.ndarray, a2: np.ndarray, x_out: np.ndarray) -> tuple:
         """Inputs C-contiguous float64 of the function's sizes; ``x_out`` (N, nx), C-contiguous, is written."""
-        pair = getattr(self._local, "buffer", None)
-        if pair is None:
-            pair = self._local.buffer = self.fn.buffer()
-        buf, run = pair
-        for i, arg in enumerate((a0, a1, a2)):
-            buf.set_arg(i, memoryview(arg))
-        nz0 = x_out if self.direct else np.empty(self.nnz[0])
-        nz = [np.empty(k) for k in self.nnz[1:]]
-        buf.set_res(0, memoryview(nz0))
-        for i, values in enumerate(nz):
-            buf.set_res(i + 1, memoryview(values))
-        run()  # every pointer was set above: the buffer keeps raw pointers into these arrays
-        if not self.direct:
+        buf, run, x_nz, jac_nz = self._buffer()
+        buf.set_arg(0, memoryview(a0))
+        buf.set_arg(1, memoryview(a1))
+        buf.set_arg(2, memoryview(a2))
+        run()  # the argument pointers were set above: the buffer keeps raw pointers into these arrays
+        if self.x_dest is None:
+            x_out.reshape(-1)[:] = x_nz
+        else:
             flat = np.zeros(x_out.size)
-            flat[self.x_dest] = nz0
+            flat[self.x_dest] = x_nz
             x_out[...] = flat.reshape(x_out.shape)
-        out = []
-        for values, dest, shape in zip(nz, self.scatter, self.shapes, strict=True):
-            M = np.zeros(shape)
-            M.reshape(-1)[dest] = values
-            out.append(M)
-        return tuple(out)
+        jac = np.zeros(self.sizes[0] + self.sizes[1] + self.sizes[2])
+        jac[self.scatter] = jac_nz
+        a, b = self.sizes[0], self.sizes[0] + self.sizes[1]
+        return (jac[:a].reshape(self.shapes[0]), jac[a:b].reshape(self.shapes[1]), jac[b:].reshape(self.shapes[2]))
 
 
 class DiscreteModel:

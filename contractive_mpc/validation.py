@@ -47,6 +47,7 @@ __all__ = [
 MAX_SEED = 2**63
 
 _REAL_KINDS = "iuf"
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _describe(value) -> str:
@@ -253,6 +254,11 @@ def as_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:
         If ``value`` is not an array of real numbers (strings, bools, complex numbers and
         objects are refused), has another shape, or contains NaN or inf.
     """
+    if type(value) is np.ndarray and value.dtype == _FLOAT64 and value.shape == shape:
+        # The per-step path (a float array of the exact shape, no None in it): nothing to convert.
+        if not np.isfinite(value).all():
+            raise InvalidInputError(f"{name}: contains NaN or inf")
+        return value
     if isinstance(value, (str, bytes)):
         raise InvalidInputError(f"{name}: expected a numeric array, got {_describe(value)}")
     try:

@@ -74,6 +74,81 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     return ca.Function(f"cone_N{N}", [data, z], [ca.densify(out)], ["data", "z"], ["out"])
 
 
+def build_value_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
+    """``(data, y) -> (J, J^Delta)``: the cost (12) and the worst-case cost (21) at the input moves ``y``.
+
+    The checks of (15) and (21) at the box QP's point (:mod:`.fastpass`, step 3) and the cost
+    of a pass without cones: ``J = |M y + m|^2`` and
+    ``J^Delta = J + 2 sum_i c_i |r_i| + sum_i c_i^2`` (:mod:`.conesolve`), ``data`` the pass
+    function's output vector.
+
+    Parameters
+    ----------
+    N, nx, nu, nd : int
+        Horizon and the model's numbers of states, inputs and disturbance components.
+
+    Returns
+    -------
+    casadi.Function
+        Named ``values_N<N>``.
+    """
+    n = N * nu
+    shapes = output_shapes(N, nx, nu, nd)
+    data = ca.MX.sym("data", sum(int(np.prod(v)) for v in shapes.values()))
+    y = ca.MX.sym("y", n)
+    a = split_vector(data, shapes)
+    r = ca.mtimes(a["M"].T, y) + a["m"]
+    c = a["weights"]
+    rows = r.shape[0]
+    J = ca.sumsqr(r)
+    blocks = [r[i * nx:(i + 1) * nx] for i in range(N)] + [r[rows - nx:rows]]
+    J_delta = J + 2 * sum(c[i] * ca.norm_2(b) for i, b in enumerate(blocks)) + ca.sumsqr(c)
+    return ca.Function(f"values_N{N}", [data, y], [ca.vertcat(J, J_delta)], ["data", "y"], ["out"])
+
+
+class ValueFunction:
+    """:func:`build_value_function`, compiled: ``J`` and ``J^Delta`` at one point, one call.
+
+    Parameters
+    ----------
+    N, nx, nu, nd : int
+        Horizon and sizes of the model.
+    compiled : {"auto", True, False}
+        As for :class:`DiscreteModel` (:mod:`.compiled`).
+    data_nonzero : numpy.ndarray of bool, optional
+        As for :class:`ConeFunction`.
+    """
+
+    def __init__(self, N: int, nx: int, nu: int, nd: int, compiled="auto", data_nonzero=None):
+        self.n = N * nu
+        self.compiled = CompiledFunction(build_value_function(N, nx, nu, nd), N, compiled, "value function",
+                                         nonzero=None if data_nonzero is None else (data_nonzero, None))
+
+    def __call__(self, flat: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+        """``(J, J_delta)`` at ``y`` for the pass whose output vector is ``flat`` (:attr:`PassData.flat`).
+
+        Parameters
+        ----------
+        flat : numpy.ndarray
+        y : numpy.ndarray, shape (N nu,)
+
+        Returns
+        -------
+        J, J_delta : float
+        """
+        b, new = self.compiled.buffer()
+        if new:
+            b.arrays["y"], b.arrays["out"] = np.empty(self.n), np.empty(2)
+            b.buf.set_arg(1, memoryview(b.arrays["y"]))
+            b.buf.set_res(0, memoryview(b.arrays["out"]))
+        b.arrays["data"] = flat  # kept alive while the buffer points into it
+        b.buf.set_arg(0, memoryview(flat))
+        b.arrays["y"][:] = y
+        b.run()
+        J, J_delta = b.arrays["out"].tolist()
+        return J, J_delta
+
+
 class ConeFunction:
     """:func:`build_cone_function`, compiled, bound to one pass's data at a time.
 
@@ -141,4 +216,4 @@ class ConeFunction:
         return (J, J_delta, dual, violation, comp, *b.arrays["views"])
 
 
-__all__ = ["ConeFunction", "build_cone_function"]
+__all__ = ["ConeFunction", "ValueFunction", "build_cone_function", "build_value_function"]

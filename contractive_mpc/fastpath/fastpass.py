@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import conesolve
-from .conefunction import ConeFunction
+from .conefunction import ConeFunction, ValueFunction
 from .passdata import PassData, PassFunction
 
 #: DAQP's infinity.
@@ -119,6 +119,8 @@ class FastPass:
         compiled_cones = cones and self.horizon <= CONE_FUNCTION_MAX_HORIZON
         self.evaluate = (ConeFunction(self.horizon, model.nx, model.nu, model.nd, compiled,
                                       data_nonzero=self.function.nonzero_out) if compiled_cones else None)
+        self.values = ValueFunction(self.horizon, model.nx, model.nu, model.nd, compiled,
+                                    data_nonzero=self.function.nonzero_out)
         self.screen_rtol = float(screen_rtol)
         self.daqp_settings = {"primal_tol": conesolve.BOX_TOL, **(daqp_settings or {})}
         self.cone_iterations = int(cone_iterations)
@@ -190,30 +192,25 @@ class FastPass:
     def _solve(self, data, b15, b21, fallback) -> PassSolution:
         import daqp
 
-        if np.any(data.lower > data.upper):  # an empty box: infeasible as it stands (as DaqpCondensed says)
+        if (data.lower > data.upper).any():  # an empty box: infeasible as it stands (as DaqpCondensed says)
             return PassSolution("infeasible", None, "qp", float("nan"), float("nan"))
         y, _, exitflag, info = daqp.solve(data.H, data.f, self._no_rows, data.upper, data.lower, self._sense,
                                           **self.daqp_settings)
         if exitflag <= 0:
             return PassSolution("infeasible" if exitflag == -1 else "solver_error", None, "qp", float("nan"),
                                 float("nan"), iterations=int(info["iterations"]))
-        y = np.asarray(y, dtype=float)
-        mu = np.asarray(info["lam"], dtype=float)
+        mu = info["lam"]
         iterations = int(info["iterations"])
-        if not self.cones:
-            r = data.M @ y + data.m
-            return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", float(r @ r), float("nan"), mu=mu,
-                                iterations=iterations)
+        # J and J^Delta at the QP point, one compiled call (the cone function also forms the Lagrangian's
+        # Hessian, which only the cone solve needs).
+        J, J_delta = self.values(data.flat, y)
         has15, has21 = "(15)" in self.cones, "(21)" in self.cones
-        # J and J^Delta at the QP point in numpy (a product with M and N + 1 block norms; the compiled cone
-        # function also forms the Lagrangian's Hessian, 20x dearer at N = 10, which only the cone solve needs).
-        cone = self.cone_data(data)
-        J, J_delta = conesolve.cone_values(cone, y)
         rtol = 1.0 + self.screen_rtol
         # (15), (21) in their cone form |r| <= sqrt(b), as the screening checks them (backends/screening.py).
         if (not has15 or np.sqrt(J) <= np.sqrt(b15) * rtol) and (not has21 or np.sqrt(J_delta) <= np.sqrt(b21) * rtol):
             return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", J,
                                 J_delta if has21 else float("nan"), mu=mu, iterations=iterations)
+        cone = self.cone_data(data)
         # Only the cones the class has: a missing one gets a bound no point reaches.
         b15, b21 = (b15 if has15 else _BIG), (b21 if has21 else _BIG)
         evaluate = None  # numpy's (conesolve.numpy_evaluator), with the blocks' products formed once
