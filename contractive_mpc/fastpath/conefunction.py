@@ -1,34 +1,46 @@
 """The functions of the cone program of a pass and their derivatives, in one compiled CasADi call.
 
 The sequential QP of :mod:`.conesolve` needs, at every iterate ``y`` with multipliers
-``l15, l21``: ``J``, ``J^Delta`` (21), their gradients and the Hessian of the Lagrangian
-``W = (1 + l15) H + l21 hess J^Delta`` (the formulas are in :mod:`.conesolve`). Formed in
-numpy that is a dozen small array operations, 30-60 us a call on the 2-core machine of
-``benchmarks/README.md``; here it is one call of a CasADi function of the pass's output
-vector (:attr:`PassData.flat`) and ``z = (y, l15, l21)``, compiled like the pass function
-(:mod:`.compiled`). ``tests/test_fastpath.py`` checks it against the numpy forms.
+``l15, l21, mu``: ``J``, ``J^Delta`` (21), the KKT residuals of its certificate and the next
+subproblem (the Hessian of the Lagrangian ``W = (1 + l15) H + l21 hess J^Delta``, the
+linearized rows of (15) and (21) and their bounds; the formulas are in :mod:`.conesolve`).
+Formed in numpy that is two dozen small array operations; here it is one call of a CasADi
+function of the pass's output vector (:attr:`PassData.flat`) and the point, compiled like the
+pass function (:mod:`.compiled`), whose outputs are DAQP's arguments as they are.
+``tests/test_fastpath.py`` checks it against the numpy form. :class:`ValueFunction` is the
+values alone, for the checks at the box QP's point.
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 import numpy as np
 
 from .compiled import CompiledFunction
+from .conesolve import _BIG, BOX_TOL, KKT_TOL
 from .passdata import output_shapes, split_vector
 
 
 def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
-    """``(data, z) -> out``: the cone program's functions, derivatives and KKT residuals at one primal-dual point.
+    """``(data, z) -> out``: at one primal-dual point, the cone program's values, certificate and next subproblem.
 
-    ``data`` is the pass function's output vector, ``z = (y, l15, l21, mu)`` (``mu`` the box's
-    multipliers, positive at an upper bound). ``out`` stacks ``J``, ``J^Delta``, the
-    stationarity residual ``max |grad J (1 + l15) + l21 grad J^Delta + mu| / max(1, max |grad J|)``,
-    the box's violation ``max(lower - y, y - upper, 0)``, the box's complementarity
-    ``max |mu_j| s_j`` (``s_j`` the slack of the side ``mu_j`` belongs to), then ``grad J``,
-    ``grad J^Delta`` and ``W`` (n x n, symmetric). The stage-0 block has no tube weight
-    (``w_0 = 0``) and is left out; a block whose residual vanishes gives NaN derivatives
-    (``J^Delta`` is not differentiable there; the certificate then fails).
+    ``data`` is the pass function's output vector, ``z = (y, l15, l21, mu, b15, b21)`` (``mu``
+    the box's multipliers, positive at an upper bound; ``b15, b21`` the right-hand sides of
+    (15) and (21)). ``out`` stacks what :func:`.conesolve.numpy_evaluator` returns: ``J``,
+    ``J^Delta``, the residuals of :data:`.conesolve.RESIDUALS` (``primal``: the worst relative
+    violation of (15), (21) and of the box scaled by ``KKT_TOL / BOX_TOL``; ``dual``:
+    ``max |grad J (1 + l15) + l21 grad J^Delta + mu| / max(1, max |grad J|)``;
+    ``complementarity``: the largest multiplier-slack product relative to ``max(1, J)``;
+    ``sign``: a negative multiplier of (15) or (21)), a sum of ``|W|``, ``|grad J^Delta|``,
+    ``|J^Delta|`` and the dual residual (not finite where one of them is not), then DAQP's
+    subproblem: ``W = (1 + l15) H + l21 hess J^Delta`` (n x n, symmetric),
+    ``q = grad J``, the rows ``A = (grad J, grad J^Delta)`` (2 x n, C order), ``upper`` (the
+    box ``upper - y``, then ``b15 - J``, ``b21 - J^Delta``) and ``lower`` (``lower - y``, then
+    no bound). The stage-0 block has no tube weight (``w_0 = 0``) and is left out; a block whose
+    residual vanishes gives NaN derivatives (``J^Delta`` is not differentiable there; the
+    certificate then fails).
 
     Parameters
     ----------
@@ -43,11 +55,11 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     n = N * nu
     shapes = output_shapes(N, nx, nu, nd)
     data = ca.MX.sym("data", sum(int(np.prod(v)) for v in shapes.values()))
-    z = ca.MX.sym("z", 2 * n + 2)
+    z = ca.MX.sym("z", 2 * n + 4)
     a = split_vector(data, shapes)
     M, m, H, f, c = a["M"].T, a["m"], a["H"], a["f"], a["weights"]
     lower, upper = a["lower"], a["upper"]
-    y, lam15, lam21, mu = z[:n], z[n], z[n + 1], z[n + 2:]
+    y, lam15, lam21, mu, b15, b21 = z[:n], z[n], z[n + 1], z[n + 2:2 * n + 2], z[2 * n + 2], z[2 * n + 3]
     r = ca.mtimes(M, y) + m
     J = ca.sumsqr(r)
     grad_J = ca.mtimes(H, y) + f
@@ -65,12 +77,21 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
         hess = hess + (2 * c[i] / ni) * (ca.mtimes(Mi.T, Mi) - ca.mtimes(t, t.T))
     W = (1 + lam15) * H + lam21 * hess
     W = 0.5 * (W + W.T)  # symmetric to the last bit (DAQP factors it as it is)
+    # The certificate (conesolve._assemble, the numpy form).
     stationarity = grad_J * (1 + lam15) + lam21 * grad_delta + mu
     dual = ca.mmax(ca.fabs(stationarity)) / ca.fmax(1, ca.mmax(ca.fabs(grad_J)))
     violation = ca.fmax(0, ca.fmax(ca.mmax(lower - y), ca.mmax(y - upper)))
+    primal = ca.fmax(ca.fmax((J - b15) / ca.fmax(1, b15), (J_delta - b21) / ca.fmax(1, b21)),
+                     ca.fmax(violation * (KKT_TOL / BOX_TOL), 0))
     slack = ca.if_else(mu > 0, upper - y, y - lower)
-    complementarity = ca.mmax(ca.fabs(mu) * ca.fabs(slack))
-    out = ca.vertcat(J, J_delta, dual, violation, complementarity, grad_J, grad_delta, ca.vec(W))
+    comp_box = ca.mmax(ca.fabs(mu) * ca.fabs(slack))
+    comp = ca.fmax(ca.fmax(lam15 * ca.fabs(b15 - J), lam21 * ca.fabs(b21 - J_delta)), comp_box) / ca.fmax(1, J)
+    sign = ca.fmax(ca.fmax(-lam15, -lam21), 0)
+    subproblem = [ca.vec(W), grad_J, grad_J, grad_delta, upper - y, b15 - J, b21 - J_delta, lower - y,
+                  ca.DM([-_BIG, -_BIG])]
+    # Not finite where any of these is: C's fmax and the maxima above pass over a NaN, this sum does not.
+    total = ca.sum1(ca.fabs(ca.vec(W))) + ca.sum1(ca.fabs(grad_delta)) + ca.fabs(J_delta) + ca.fabs(dual)
+    out = ca.vertcat(J, J_delta, primal, dual, comp, sign, total, *subproblem)
     return ca.Function(f"cone_N{N}", [data, z], [ca.densify(out)], ["data", "z"], ["out"])
 
 
@@ -188,19 +209,26 @@ class ConeFunction:
         """
         self._data = flat
 
-    def __call__(self, y: np.ndarray, lam15: float = 0.0, lam21: float = 0.0, mu: np.ndarray | None = None):
-        """``(J, J_delta, dual, violation, complementarity, grad_J, grad_delta, W)`` at ``(y, l15, l21, mu)``.
+    def __call__(self, y: np.ndarray, lam15: float = 0.0, lam21: float = 0.0, mu: np.ndarray | None = None,
+                 b15: float = _BIG, b21: float = _BIG):
+        """``(J, J_delta, residuals, W, q, A, upper, lower)`` at ``(y, l15, l21, mu)``.
 
-        The vectors are views, valid until the next call; ``mu`` 0 when omitted.
+        As :func:`.conesolve.numpy_evaluator` returns them.
+
+        The arrays are views, valid until the next call; ``mu`` 0 when omitted. Where the sum of
+        :func:`build_cone_function` is not finite, the residuals are inf and ``W`` None (the
+        certificate fails and the iteration stops), as the numpy form says.
         """
         b, new = self.compiled.buffer()
         n = self.n
         if new:
-            b.arrays["z"], b.arrays["out"] = np.zeros(2 * n + 2), np.empty(5 + 2 * n + n * n)
+            b.arrays["z"], b.arrays["out"] = np.zeros(2 * n + 4), np.empty(7 + n * n + 3 * n + 2 * (n + 2))
             b.buf.set_arg(1, memoryview(b.arrays["z"]))
             b.buf.set_res(0, memoryview(b.arrays["out"]))
             out = b.arrays["out"]
-            b.arrays["views"] = (out[5:5 + n], out[5 + n:5 + 2 * n], out[5 + 2 * n:].reshape(n, n))
+            o = 7 + n * n
+            b.arrays["views"] = (out[7:o].reshape(n, n), out[o:o + n], out[o + n:o + 3 * n].reshape(2, n),
+                                 out[o + 3 * n:o + 4 * n + 2], out[o + 4 * n + 2:])
         if b.arrays.get("data") is not self._data:
             b.arrays["data"] = self._data
             b.buf.set_arg(0, memoryview(self._data))
@@ -208,12 +236,16 @@ class ConeFunction:
         z[:n] = y
         z[n], z[n + 1] = lam15, lam21
         if mu is None:
-            z[n + 2:] = 0.0
+            z[n + 2:2 * n + 2] = 0.0
         else:
-            z[n + 2:] = mu
+            z[n + 2:2 * n + 2] = mu
+        z[2 * n + 2], z[2 * n + 3] = b15, b21
         b.run()
-        J, J_delta, dual, violation, comp = b.arrays["out"][:5].tolist()
-        return (J, J_delta, dual, violation, comp, *b.arrays["views"])
+        J, J_delta, primal, dual, comp, sign, total = b.arrays["out"][:7].tolist()
+        W, q, A, upper, lower = b.arrays["views"]
+        if not math.isfinite(total):
+            return J, J_delta, (math.inf,) * 4, None, q, A, upper, lower
+        return J, J_delta, (primal, dual, comp, sign), W, q, A, upper, lower
 
 
 __all__ = ["ConeFunction", "ValueFunction", "build_cone_function", "build_value_function"]

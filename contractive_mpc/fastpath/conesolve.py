@@ -271,16 +271,20 @@ class ConeSolution:
     residuals: dict
 
 
-def _assemble(J, J_delta, dual, violation, comp_box, b15, b21, lam15, lam21) -> dict:
-    """The certificate's residuals (:func:`kkt_residuals`) from the functions' values and the box's residuals."""
+#: The names of the certificate's residuals, in the order the evaluators return them.
+RESIDUALS = ("primal", "dual", "complementarity", "sign")
+
+
+def _assemble(J, J_delta, dual, violation, comp_box, b15, b21, lam15, lam21) -> tuple[float, float, float, float]:
+    """The certificate's residuals (:data:`RESIDUALS`) from the functions' values and the box's residuals."""
     if not (np.isfinite(J_delta) and np.isfinite(dual)):
-        return {"primal": np.inf, "dual": np.inf, "complementarity": np.inf, "sign": np.inf}
+        return (np.inf, np.inf, np.inf, np.inf)
     primal = max((J - b15) / max(1.0, b15), (J_delta - b21) / max(1.0, b21), violation * KKT_TOL / BOX_TOL, 0.0)
     comp = max(lam15 * abs(b15 - J), lam21 * abs(b21 - J_delta), comp_box) / max(1.0, J)
-    return {"primal": primal, "dual": dual, "complementarity": comp, "sign": max(-lam15, -lam21, 0.0)}
+    return (primal, dual, comp, max(-lam15, -lam21, 0.0))
 
 
-def _residuals(data: ConeData, b15, b21, y, lam15, lam21, mu, J, J_delta, grad_J, grad_delta) -> dict:
+def _residuals(data: ConeData, b15, b21, y, lam15, lam21, mu, J, J_delta, grad_J, grad_delta) -> tuple:
     """The certificate's residuals from the functions' values at ``y``, the box's in numpy."""
     if not np.all(np.isfinite(grad_delta)):
         return _assemble(J, np.nan, np.nan, 0.0, 0.0, b15, b21, lam15, lam21)
@@ -316,34 +320,44 @@ def kkt_residuals(data: ConeData, b15: float, b21: float, y, lam15: float, lam21
         (15) or (21)), each to be compared with :data:`KKT_TOL`.
     """
     v = ConeFunctions(data)(np.asarray(y, dtype=float))
-    return _residuals(data, b15, b21, np.asarray(y, dtype=float), lam15, lam21, np.asarray(mu, dtype=float), v.J,
-                      v.J_delta, v.grad_J, v.grad_delta)
+    residuals = _residuals(data, b15, b21, np.asarray(y, dtype=float), lam15, lam21, np.asarray(mu, dtype=float), v.J,
+                           v.J_delta, v.grad_J, v.grad_delta)
+    return dict(zip(RESIDUALS, residuals, strict=True))
 
 
 def numpy_evaluator(data: ConeData, b15: float, b21: float):
-    """``evaluate(y, l15, l21, mu) -> (J, J^Delta, residuals, grad J, grad J^Delta, W)`` in numpy.
+    """``evaluate(y, l15, l21, mu)``: the values, the certificate and the next subproblem at an iterate, in numpy.
 
-    The reference form of the compiled :class:`~.conefunction.ConeFunction` (``residuals`` the
-    dict of :func:`kkt_residuals`).
+    The reference form of the compiled :class:`~.conefunction.ConeFunction`. It returns
+    ``(J, J^Delta, residuals, W, q, A, upper, lower)``: the residuals of :data:`RESIDUALS` in
+    that order; the subproblem of :func:`solve` in DAQP's form, ``min q'p + 1/2 p'Wp`` with
+    ``lower <= (p, A p) <= upper``: ``W`` the Lagrangian's Hessian (None where it is not
+    finite), ``q = grad J``, ``A`` the rows ``grad J``, ``grad J^Delta``, the box ``U - y`` and
+    the rows' right-hand sides ``b15 - J``, ``b21 - J^Delta`` (no lower side).
 
     Parameters
     ----------
     data : ConeData
     b15, b21 : float
-        Right-hand sides of (15) and (21), for the residuals.
+        Right-hand sides of (15) and (21).
 
     Returns
     -------
     callable
     """
     fn = ConeFunctions(data)
+    n = data.H.shape[0]
 
     def evaluate(y, lam15=0.0, lam21=0.0, mu=None):
         v = fn(y, hessian=True)
         W = (1.0 + lam15) * data.H + lam21 * v.hess_delta
         mu = np.zeros(y.size) if mu is None else mu
         residuals = _residuals(data, b15, b21, y, lam15, lam21, mu, v.J, v.J_delta, v.grad_J, v.grad_delta)
-        return v.J, v.J_delta, residuals, v.grad_J, v.grad_delta, 0.5 * (W + W.T)
+        W = 0.5 * (W + W.T)
+        upper = np.concatenate([data.upper - y, [b15 - v.J, b21 - v.J_delta]])
+        lower = np.concatenate([data.lower - y, [-_BIG, -_BIG]])
+        A = np.stack([v.grad_J, v.grad_delta]).reshape(2, n)
+        return (v.J, v.J_delta, residuals, W if np.all(np.isfinite(W)) else None, v.grad_J, A, upper, lower)
 
     return evaluate
 
@@ -356,7 +370,7 @@ def compiled_evaluator(function, b15: float, b21: float):
     function : ConeFunction
         Bound to the pass (:meth:`~.conefunction.ConeFunction.bind`).
     b15, b21 : float
-        Right-hand sides of (15) and (21), for the residuals.
+        Right-hand sides of (15) and (21).
 
     Returns
     -------
@@ -364,8 +378,7 @@ def compiled_evaluator(function, b15: float, b21: float):
     """
 
     def evaluate(y, lam15=0.0, lam21=0.0, mu=None):
-        J, J_delta, dual, violation, comp, grad_J, grad_delta, W = function(y, lam15, lam21, mu)
-        return J, J_delta, _assemble(J, J_delta, dual, violation, comp, b15, b21, lam15, lam21), grad_J, grad_delta, W
+        return function(y, lam15, lam21, mu, b15, b21)
 
     return evaluate
 
@@ -383,9 +396,9 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, evaluate=No
     y0 : numpy.ndarray
         Start (the screening's QP point, or 0).
     evaluate : callable, optional
-        ``evaluate(y, l15, l21, mu) -> (J, J^Delta, residuals, grad J, grad J^Delta, W)`` on
-        ``data``: :func:`compiled_evaluator` of the compiled function bound to the pass, or
-        :func:`numpy_evaluator` (the default).
+        ``evaluate(y, l15, l21, mu) -> (J, J^Delta, residuals, W, q, A, upper, lower)`` on
+        ``data`` (:func:`numpy_evaluator`, the default, says what each is):
+        :func:`compiled_evaluator` of the compiled function bound to the pass, or the numpy form.
     max_iterations : int, optional
         Sequential-QP iterations (QP subproblems) at most.
     daqp_settings : dict, optional
@@ -410,35 +423,29 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, evaluate=No
     y = np.array(y0, dtype=float)
     lam15 = lam21 = 0.0
     mu = np.zeros(n)
-    upper, lower = np.empty(n + 2), np.empty(n + 2)
-    lower[n:] = -_BIG
     sense = np.zeros(n + 2, dtype=np.int32)
-    A = np.empty((2, n))
-    residuals = {"primal": np.inf, "dual": np.inf, "complementarity": np.inf, "sign": np.inf}
+    residuals = (np.inf,) * len(RESIDUALS)
     certified, iterations = False, 0
     while True:
-        J, J_delta, checked, grad_J, grad_delta, W = evaluate(y, lam15, lam21, mu)
+        J, J_delta, checked, W, q, A, upper, lower = evaluate(y, lam15, lam21, mu)
         if iterations:  # y0 violates a cone: only the iterates can be certified
             residuals = checked
-            if max(residuals.values()) <= KKT_TOL:
+            if max(residuals) <= KKT_TOL:
                 certified = True
                 break
-        if iterations >= max_iterations or not np.all(np.isfinite(W)):
+        if iterations >= max_iterations or W is None:
             break
-        A[0], A[1] = grad_J, grad_delta
-        np.subtract(data.upper, y, out=upper[:n])
-        np.subtract(data.lower, y, out=lower[:n])
-        upper[n], upper[n + 1] = b15 - J, b21 - J_delta
-        p, _, exitflag, info = daqp.solve(W, grad_J, A, upper, lower, sense, **settings)
+        p, _, exitflag, info = daqp.solve(W, q, A, upper, lower, sense, **settings)
         iterations += 1
         if exitflag <= 0:
             break
         lam = info["lam"]
-        mu, lam15, lam21 = np.array(lam[:n]), max(float(lam[n]), 0.0), max(float(lam[n + 1]), 0.0)
-        y = y + np.asarray(p)
+        mu, lam15, lam21 = lam[:n].copy(), max(float(lam[n]), 0.0), max(float(lam[n + 1]), 0.0)
+        y = y + p
     return ConeSolution(y=y, value=J, J_delta=J_delta, lam15=lam15, lam21=lam21, mu=mu, iterations=iterations,
-                        certified=certified, residuals=residuals)
+                        certified=certified, residuals=dict(zip(RESIDUALS, residuals, strict=True)))
 
 
-__all__ = ["BOX_TOL", "KKT_TOL", "MAX_ITERATIONS", "ConeData", "ConeFunctions", "ConeSolution", "ConeValues", "holds",
-           "compiled_evaluator", "cone_values", "kkt_residuals", "numpy_evaluator", "solve", "values"]
+__all__ = ["BOX_TOL", "KKT_TOL", "MAX_ITERATIONS", "RESIDUALS", "ConeData", "ConeFunctions", "ConeSolution",
+           "ConeValues", "holds", "compiled_evaluator", "cone_values", "kkt_residuals", "numpy_evaluator", "solve",
+           "values"]
