@@ -127,8 +127,7 @@ def section_levels(q, vm, levels, reps) -> None:
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
             call = _StackedCall(ca.external(fn.name(), target), 3, 12, (12, 4, 3), "compiled")
-            x_out = np.empty((3, 12))
-            t_eval = cpu_median_us(lambda call=call, x_out=x_out: call(x0, u, d, x_out), reps)
+            t_eval = cpu_median_us(lambda call=call: call(x0, u, d), reps)
             rows.append([level + (" (chosen)" if level == codegen.CFLAGS[0] else ""), f"{wall:.1f}", f"{cpu:.1f}",
                          f"{t_eval:.1f}", f"{os.path.getsize(target) / 1e3:.0f}"])
     table(["level", "compile wall (s)", "compiler CPU (s)", "evaluation (us, N = 3)", "library (kB)"], rows,

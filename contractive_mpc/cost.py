@@ -214,9 +214,11 @@ class TerminalWeights:
             return self._cache[()]
         m = self.model.model
         x_eq = m.equilibrium_near(np.asarray(x_terminal, dtype=float))
-        key = tuple(np.round(x_eq, 9))
-        if key not in self._cache:
+        # The equilibrium's bytes, rounded (+ 0.0 makes -0.0 and 0.0 one key): a lookup per pass of every step.
+        key = (x_eq.round(9) + 0.0).tobytes()
+        weights = self._cache.get(key)
+        if weights is None:
             lin = linearize(self.model, np.tile(x_eq, (2, 1)), m.equilibrium_input()[None, :], np.zeros((1, m.nd)))
             P = terminal_weight(lin.A[0], lin.B_u[0], self.Q, self.R, method=self.terminal)
-            self._cache[key] = (P, weight_factor(P))
-        return self._cache[key]
+            weights = self._cache[key] = (P, weight_factor(P))
+        return weights

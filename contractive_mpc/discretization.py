@@ -104,7 +104,11 @@ def check_finite_prediction(x: np.ndarray, n: int, *arrays: np.ndarray) -> None:
     *arrays : numpy.ndarray
         Further arrays that must be finite (the Jacobians along ``x``).
     """
-    if np.isfinite(x).all() and all(np.isfinite(a).all() for a in arrays):
+    base = x.base
+    if base is not None and all(a.base is base for a in arrays) and base.size == x.size + sum(a.size for a in arrays):
+        if np.isfinite(base).all():  # views of one vector (DiscreteModel.rollout_jacobians): one pass over it
+            return
+    elif np.isfinite(x).all() and all(np.isfinite(a).all() for a in arrays):
         return
     bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
     where = f"from x[{int(bad[0])}] on" if bad.size else "in its Jacobians"
@@ -164,23 +168,32 @@ class _StackedCall:
             state = self._local.buffer = (buf, run, out[:self.nnz[0]], out[self.nnz[0]:])
         return state
 
-    def __call__(self, a0: np.ndarray, a1: np.ndarray, a2: np.ndarray, x_out: np.ndarray) -> tuple:
-        """Inputs C-contiguous float64 of the function's sizes; ``x_out`` (N, nx), C-contiguous, is written."""
+    def __call__(self, a0: np.ndarray, a1: np.ndarray, a2: np.ndarray, x0: np.ndarray | None = None) -> tuple:
+        """``(X, A, B_u, B_d)``: views of one new vector, ``X`` (N, nx), or (N + 1, nx) led by ``x0`` when given.
+
+        Inputs C-contiguous float64 of the function's sizes. One vector holds the four arrays, so
+        that one finiteness check covers them (:func:`check_finite_prediction`).
+        """
         buf, run, x_nz, jac_nz = self._buffer()
         buf.set_arg(0, memoryview(a0))
         buf.set_arg(1, memoryview(a1))
         buf.set_arg(2, memoryview(a2))
         run()  # the argument pointers were set above: the buffer keeps raw pointers into these arrays
+        n, nx = self.shapes[0][0], self.shapes[0][1]
+        lead = 0 if x0 is None else nx
+        start = lead + n * nx
+        flat = np.zeros(start + self.sizes[0] + self.sizes[1] + self.sizes[2])
+        if x0 is not None:
+            flat[:nx] = x0
         if self.x_dest is None:
-            x_out.reshape(-1)[:] = x_nz
+            flat[lead:start] = x_nz
         else:
-            flat = np.zeros(x_out.size)
-            flat[self.x_dest] = x_nz
-            x_out[...] = flat.reshape(x_out.shape)
-        jac = np.zeros(self.sizes[0] + self.sizes[1] + self.sizes[2])
+            flat[lead + self.x_dest] = x_nz
+        jac = flat[start:]
         jac[self.scatter] = jac_nz
         a, b = self.sizes[0], self.sizes[0] + self.sizes[1]
-        return (jac[:a].reshape(self.shapes[0]), jac[a:b].reshape(self.shapes[1]), jac[b:].reshape(self.shapes[2]))
+        return (flat[:start].reshape(-1, nx), jac[:a].reshape(self.shapes[0]), jac[a:b].reshape(self.shapes[1]),
+                jac[b:].reshape(self.shapes[2]))
 
 
 class DiscreteModel:
@@ -390,7 +403,8 @@ class DiscreteModel:
         -----
         The per-step hot path of every controller, whose public entry points validate their
         inputs once. Here only the shapes are checked (the evaluation reads the arrays'
-        memory), not the values; a non-finite prediction is returned as it is
+        memory), not the values. The four arrays are views of one new vector (one finiteness
+        check covers them, :func:`check_finite_prediction`); a non-finite prediction is returned as it is
         (:func:`~contractive_mpc.linearization.linearize_rollout` raises on it). Compiled
         or VM: see the module docstring and :meth:`rollout_mode`.
         """
@@ -399,9 +413,7 @@ class DiscreteModel:
         if call is None or self._pending:
             call = self._rollout_call(n)
         x0, u, d = self._buffers(("x0", x0, (self.nx,)), ("u", u, (n, self.nu)), ("d", d, (n, self.nd)))
-        x = np.empty((n + 1, self.nx))
-        x[0] = x0
-        return (x, *call(x0, u, d, x[1:]))
+        return call(x0, u, d, x0)
 
     def jacobians(self, x, u, d) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``F`` and its exact Jacobians at a batch of points, eq. (11).
@@ -430,8 +442,7 @@ class DiscreteModel:
         key = ("jac", n)
         if key not in self._calls:
             self._calls[key] = _StackedCall(self._mapped("jac", n), n, self.nx, self._cols(), "vm")
-        F = np.empty((n, self.nx))
-        return (F, *self._calls[key](x, u, d, F))
+        return self._calls[key](x, u, d)
 
     def hessians(self, x, u, d) -> np.ndarray:
         """Second derivatives of every component of ``F`` w.r.t. ``z = (x, u, d)``.

@@ -18,6 +18,7 @@ point), ``"sqp"`` (the certified cone solve), ``"socp"`` (the fallback, Clarabel
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -125,6 +126,8 @@ class FastPass:
         self.daqp_settings = {"primal_tol": conesolve.BOX_TOL, **(daqp_settings or {})}
         self.cone_iterations = int(cone_iterations)
         n = self.horizon * self.nu
+        # The box on y is U - u at every pass: empty exactly when U is (rounding is monotone).
+        self._empty_box = bool(np.any(np.asarray(u_lower) > np.asarray(u_upper)))
         self._no_rows = np.zeros((0, n))
         self._sense = np.zeros(n, dtype=np.int32)
 
@@ -192,7 +195,7 @@ class FastPass:
     def _solve(self, data, b15, b21, fallback) -> PassSolution:
         import daqp
 
-        if (data.lower > data.upper).any():  # an empty box: infeasible as it stands (as DaqpCondensed says)
+        if self._empty_box:  # infeasible as it stands (as DaqpCondensed says)
             return PassSolution("infeasible", None, "qp", float("nan"), float("nan"))
         y, _, exitflag, info = daqp.solve(data.H, data.f, self._no_rows, data.upper, data.lower, self._sense,
                                           **self.daqp_settings)
@@ -207,7 +210,8 @@ class FastPass:
         has15, has21 = "(15)" in self.cones, "(21)" in self.cones
         rtol = 1.0 + self.screen_rtol
         # (15), (21) in their cone form |r| <= sqrt(b), as the screening checks them (backends/screening.py).
-        if (not has15 or np.sqrt(J) <= np.sqrt(b15) * rtol) and (not has21 or np.sqrt(J_delta) <= np.sqrt(b21) * rtol):
+        ok15 = not has15 or math.sqrt(J) <= math.sqrt(b15) * rtol
+        if ok15 and (not has21 or math.sqrt(J_delta) <= math.sqrt(b21) * rtol):
             return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", J,
                                 J_delta if has21 else float("nan"), mu=mu, iterations=iterations)
         cone = self.cone_data(data)

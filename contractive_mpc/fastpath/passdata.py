@@ -358,11 +358,11 @@ class PassFunction:
         self._constants = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in constants.values()])
         self._sizes = [int(np.prod(shapes[k])) for k in ARGUMENTS]
         self._p_size = sum(self._sizes)
-        # The outputs as views of one flat array: (name, offset, size, shape).
+        # The outputs as views of one flat array, in the order of output_shapes: (offset, size, shape).
         self._layout, offset = [], 0
-        for name, shape in output_shapes(N, nx, nu, nd).items():
+        for shape in output_shapes(N, nx, nu, nd).values():
             size = int(np.prod(shape))
-            self._layout.append((name, offset, size, shape))
+            self._layout.append((offset, size, shape))
             offset += size
         self._out_size = offset
         # The zeros compiled in (compiled.scalar_form): the Jacobians' structural zeros and the constants' zeros.
@@ -400,18 +400,19 @@ class PassFunction:
         """
         b, new = self.compiled.buffer()
         if new:
-            b.arrays["p"] = np.empty(self._p_size)
+            b.arrays["p"], b.arrays["out"] = np.empty(self._p_size), np.empty(self._out_size)
             b.buf.set_arg(0, memoryview(b.arrays["p"]))
             b.buf.set_arg(1, memoryview(self._constants))
+            b.buf.set_res(0, memoryview(b.arrays["out"]))
         p = b.arrays["p"]
         np.concatenate([lin.x.ravel(), lin.A.ravel(), lin.B_u.ravel(), lin.B_d.ravel(), lin.u.ravel(), lin.d.ravel(),
                         np.ravel(x_ref), np.ravel(u_ref), np.ravel(L_P)], out=p)
-        out = np.empty(self._out_size)
-        b.buf.set_res(0, memoryview(out))
         b.run()
-        v = {name: out[o:o + k].reshape(shape) for name, o, k, shape in self._layout}
-        return PassData(lin=lin, J0=float(v.pop("J0")[0]), J0_delta=float(v.pop("J0_delta")[0]), flat=out, **v)
-
+        out = b.arrays["out"].copy()  # new for the caller, who keeps it (a pass's data outlives the next call)
+        S, M, m, H, f, lower, upper, width, weights, J0, J0_delta = (
+            out[o:o + k].reshape(shape) for o, k, shape in self._layout)
+        return PassData(lin=lin, S=S, M=M, m=m, H=H, f=f, lower=lower, upper=upper, width=width, weights=weights,
+                        J0=float(J0[0]), J0_delta=float(J0_delta[0]), flat=out)
 
 __all__ = [
     "ARGUMENTS", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "jacobian_nonzeros", "output_shapes",
