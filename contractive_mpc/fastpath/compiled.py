@@ -16,7 +16,10 @@ expressions (CasADi's SX graph, straight-line C) with the argument entries known
 remainder bound) entering as zeros, so that no product with them is computed. Their values
 stay arguments: one library serves every weight with the same zero pattern. (The MX graph
 compiles to calls of CasADi's dense and sparse kernels; its pass function took 4.5x the
-time of the scalar form, docs/design.md, decision 17.)
+time of the scalar form, docs/design.md, decision 17.) The scalar form is used up to
+:data:`SCALAR_MAX_HORIZON`: its C code grows as N^3 with the condensed products, and at N = 10
+the pass function's took gcc 86 s of CPU and 2.5 GB to compile, against seconds for the MX
+form, which the longer horizons keep.
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InvalidInputError
+
+#: Longest horizon whose functions are compiled in their scalar form (module docstring).
+SCALAR_MAX_HORIZON = 5
 
 #: As for :class:`~contractive_mpc.discretization.DiscreteModel`: compiled C when cached (else compiled
 #: in the background meanwhile, "auto"), compiled and waited for (True), the virtual machine (False).
@@ -102,14 +108,15 @@ class CompiledFunction:
     Parameters
     ----------
     fn : casadi.Function
-        The function, evaluated (by the virtual machine and compiled) in its :func:`scalar_form`.
+        The function, evaluated (by the virtual machine and compiled) in its :func:`scalar_form` when
+        ``key`` is at most :data:`SCALAR_MAX_HORIZON`, as it is otherwise.
     key : int
         The number the cache key adds to the function's serialization (the horizon).
     compiled : {"auto", True, False}
     what : str
         The function's name in notices.
     nonzero : sequence, optional
-        As for :func:`scalar_form`.
+        As for :func:`scalar_form` (unused above :data:`SCALAR_MAX_HORIZON`).
 
     Attributes
     ----------
@@ -120,7 +127,8 @@ class CompiledFunction:
     def __init__(self, fn: ca.Function, key: int, compiled="auto", what: str = "function", nonzero=None):
         if not (compiled is True or compiled is False or (isinstance(compiled, str) and compiled == "auto")):
             raise InvalidInputError(f"compiled: expected 'auto', True or False, got {compiled!r}")
-        fn = scalar_form(fn, nonzero)
+        if int(key) <= SCALAR_MAX_HORIZON:
+            fn = scalar_form(fn, nonzero)
         self.vm, self.key, self.what = fn, int(key), what
         self.fn, self.mode, self._pending = fn, "vm", None
         self._local = threading.local()
@@ -190,4 +198,4 @@ class CompiledFunction:
         return buffer, False
 
 
-__all__ = ["COMPILED_MODES", "Buffer", "CompiledFunction", "scalar_form", "structural_nonzeros"]
+__all__ = ["COMPILED_MODES", "SCALAR_MAX_HORIZON", "Buffer", "CompiledFunction", "scalar_form", "structural_nonzeros"]

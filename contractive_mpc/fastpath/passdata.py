@@ -371,8 +371,9 @@ class PassFunction:
                                     for k, size in zip(ARGUMENTS, self._sizes, strict=True)])
         self.compiled = CompiledFunction(build_pass_function(N, nx, nu, nd), N, compiled, "pass function",
                                          nonzero=(p_nonzero, self._constants != 0.0))
-        #: Which entries of the output vector are not identically zero (the cone function's zeros).
-        self.nonzero_out = structural_nonzeros(self.compiled.vm)
+        #: Which entries of the output vector are not identically zero (the cone function's zeros), or None
+        #: above SCALAR_MAX_HORIZON (the MX form).
+        self.nonzero_out = structural_nonzeros(self.compiled.vm) if self.compiled.vm.is_a("SXFunction") else None
 
     @property
     def mode(self) -> str:
