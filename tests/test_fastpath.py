@@ -240,3 +240,49 @@ def test_pass_function_refuses_wrong_constants(model, climb):
         PassFunction(model, 3, np.eye(3), ctrl._L_R, ctrl.u_lower, ctrl.u_upper, compiled=False)
     with pytest.raises(InvalidInputError, match="cones"):
         FastPass(model, 3, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper, cones=("(99)",))
+
+
+def test_scalar_form_compiles_the_zeros_in_and_keeps_the_values():
+    """compiled.scalar_form: where the marked zeros hold, the same values; a marked entry is not read."""
+    import casadi as ca
+
+    from contractive_mpc.fastpath.compiled import scalar_form, structural_nonzeros
+
+    a, b = ca.MX.sym("a", 4), ca.MX.sym("b", 3)
+    fn = ca.Function("f", [a, b], [ca.vertcat(a[0] * b[0] + a[1] * a[2], ca.sin(a[3]) * b[2], b[1] * a[1])])
+    mask = np.array([True, False, True, True])
+    sx = scalar_form(fn, (mask, None))
+    assert sx.is_a("SXFunction") and sx.n_instructions() < scalar_form(fn).n_instructions()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x, y = rng.standard_normal(4), rng.standard_normal(3)
+        x[1] = 0.0
+        np.testing.assert_array_equal(sx(x, y).full(), fn(x, y).full())
+        x[1] = 5.0  # not read: the entry is compiled as 0
+        np.testing.assert_array_equal(sx(x, y).full(), fn(np.where(mask, x, 0.0), y).full())
+    np.testing.assert_array_equal(structural_nonzeros(sx), [True, True, False])
+
+
+def test_compiled_cone_functions_equal_the_numpy_forms(recorded):
+    """The value function and the cone function (values, certificate, DAQP's subproblem) against conesolve's numpy."""
+    name, runs = recorded
+    ctrl, passes = runs[0]
+    fp = fast_pass(ctrl)
+    assert fp.evaluate is not None  # N = 3: the compiled cone function
+    rng = np.random.default_rng(3)
+    checked = 0
+    for x, u, d, x_ref, u_ref, _ in passes[::EVERY]:
+        data = pass_data(fp, ctrl, x, u, d, x_ref, u_ref)
+        cone = fp.cone_data(data)
+        y = rng.uniform(data.lower, data.upper)
+        J, J_delta = conesolve.cone_values(cone, y)
+        assert np.allclose(fp.values(data.flat, y), (J, J_delta), rtol=1e-12, atol=0), name
+        b15, b21 = 1.1 * J, 0.9 * J_delta
+        lam15, lam21, mu = 0.3, 1.7, rng.standard_normal(y.size)
+        fp.evaluate.bind(data.flat)
+        by_c = conesolve.compiled_evaluator(fp.evaluate, b15, b21)(y, lam15, lam21, mu)
+        by_numpy = conesolve.numpy_evaluator(cone, b15, b21)(y, lam15, lam21, mu)
+        for got, want in zip(by_c, by_numpy, strict=True):
+            assert _close(got, want, 1e-10), name
+        checked += 1
+    assert checked >= STEPS // EVERY
