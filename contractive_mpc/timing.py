@@ -19,8 +19,9 @@ The loop is that of :func:`~contractive_mpc.simulation.simulate`: the reference 
 ``k * Ts + Ts * i`` exactly as there, the disturbance estimate is the last measured wind
 (footnote 1), and the position error is logged before each step. What a controller computes once
 per maneuver is done before the clock starts: the terminal weights of every heading
-(``precompute``) and the compiled rollout Jacobians of each horizon
-(:meth:`~contractive_mpc.discretization.DiscreteModel.compile_rollouts`).
+(``precompute``), the compiled rollout Jacobians of each horizon
+(:meth:`~contractive_mpc.discretization.DiscreteModel.compile_rollouts`) and the compiled functions of the
+fast route (``FastRoute.compile``, docs/design.md, decision 17).
 """
 
 from __future__ import annotations
@@ -99,6 +100,9 @@ def lockstep(controllers: Mapping, scenario, n_steps: int | None = None) -> dict
             except ContractiveMPCError:   # no compiler here: the virtual machine is timed instead
                 pass
             counters[id(model)] = _Counter(model)
+        route = c.fast_route() if hasattr(c, "fast_route") else None
+        if route is not None:   # the fast route's functions too: a background compile would be timed (decision 17)
+            route.compile()
         if hasattr(c, "precompute"):
             c.precompute(x_ref_all)
         c.reset()

@@ -44,3 +44,25 @@ def test_lockstep_flies_simulate_s_loop_and_counts_what_a_step_computes(setting)
     # The same closed loop as simulate's (the same reference times, footnote 1's wind estimate).
     sim = simulate(cm.PlainNMPC(model, scenario.Q, scenario.R, horizon=4), scenario, n_steps=K)
     np.testing.assert_allclose(p["position_error"], sim.position_error, atol=1e-9)
+
+
+def test_lockstep_compiles_the_fast_route_before_the_clock(setting, monkeypatch):
+    """A background compile of the route's functions would be timed: lockstep compiles them first (decision 17)."""
+    from contractive_mpc.algorithms.fast import FastRoute
+
+    scenario, model = setting
+    compiled = []
+    original = FastRoute.compile
+    monkeypatch.setattr(FastRoute, "compile", lambda self: compiled.append(self.ctrl) or original(self))
+    plain = cm.PlainNMPC(model, scenario.Q, scenario.R, horizon=3)
+    lockstep({"plain": plain}, scenario, 2)
+    assert compiled == [plain]
+
+
+def test_compiling_the_route_keeps_the_virtual_machine_where_asked(setting, monkeypatch):
+    scenario, _ = setting
+    vm_only = cm.PlainNMPC(cm.DiscreteModel(cm.Quadcopter(), compiled=False), scenario.Q, scenario.R, horizon=3)
+    assert set(vm_only.fast_route().compile().values()) == {"vm"}   # compiled=False: the VM, as asked
+    monkeypatch.setenv("CONTRACTIVE_MPC_COMPILE", "0")
+    off = cm.PlainNMPC(cm.DiscreteModel(cm.Quadcopter()), scenario.Q, scenario.R, horizon=2)
+    assert set(off.fast_route().compile().values()) == {"vm"}   # compiling off ("auto"): no compile

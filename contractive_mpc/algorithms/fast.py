@@ -105,6 +105,21 @@ class FastRoute:
         self._refs: tuple | None = None
         self.pending: tuple | None = None  # the last pass the route settled, not yet written (flush)
 
+    def compile(self) -> dict[str, str]:
+        """Compile the route's functions now (or load them from the cache), as a timed run needs.
+
+        Returns
+        -------
+        dict of str to str
+            Each function's mode after it (``"compiled"``, or ``"vm"`` where no compiler is at hand).
+        """
+        functions = {"pass function": self.fast.function.compiled, "value function": self.fast.values.compiled}
+        if self.fast.evaluate is not None:
+            functions["cone function"] = self.fast.evaluate.compiled
+        if self.tube_function is not None:
+            functions["tube function"] = self.tube_function.compiled
+        return {name: fn.compile_now() for name, fn in functions.items()}
+
     def reset(self) -> None:
         """Forget the last evaluation and the pass not yet written."""
         self._cache = self._refs = self.pending = None
