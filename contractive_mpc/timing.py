@@ -5,8 +5,9 @@ Why
 Sec. 5.3 argues from computation: plain NMPC needs a longer horizon to match the iterated
 controller, "thus increasing the online computational workload". Step times taken from runs
 flown one after the other measure the machine's load as much as the controllers. :func:`lockstep`
-flies several closed loops of one scenario at once, one step of each in turn (the order rotated
-every step, so no controller always runs right after another's cache-cold work), times each
+flies several closed loops of one scenario at once, one step of each in turn (in an order drawn anew
+every step from a seed that is the step's number, so no controller runs right after the same other one,
+paying for its cache-cold work, at most steps), times each
 ``solve`` with :func:`time.process_time` (the process's CPU time, which a loaded machine inflates
 much less than the wall time) under one BLAS thread (:func:`~contractive_mpc.threads.single_blas_thread`),
 and counts, beside the time, what no machine changes: the rollouts linearized
@@ -115,8 +116,10 @@ def lockstep(controllers: Mapping, scenario, n_steps: int | None = None) -> dict
         with single_blas_thread(), warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             for k in range(n_steps):
-                for j in range(len(labels)):
-                    label = labels[(j + k) % len(labels)]   # rotated: no fixed neighbour
+                # A new order every step, drawn from the step's own seed (the same in every run): a rotation
+                # keeps each controller's predecessor, whose cache-cold work it would pay at nearly every step.
+                for j in np.random.default_rng(k).permutation(len(labels)):
+                    label = labels[j]
                     c = controllers[label]
                     counter = counters[id(c.model)]
                     N = c.horizon
