@@ -159,12 +159,14 @@ print("smallest matching horizon of plain NMPC:", match["peer_N"])
 # ## The cost per step, measured in lockstep
 #
 # To compare computation fairly, every controller must see the same machine: `contractive_mpc.timing.lockstep`
-# flies several closed loops of the same scenario *side by side*, one step of each in turn (the order rotated
-# every step), and times each `solve` with `time.process_time` (the CPU time of this process, which a loaded
-# machine inflates much less than the wall time) under one BLAS thread. What a controller computes once per
-# maneuver is done before the clock starts: the terminal weights of every heading (`precompute`) and the
-# compiled rollout Jacobians of each horizon (`model.compile_rollouts`, `docs/design.md`, decision 13;
-# otherwise a first run compiles them in a background thread whose CPU time would be charged to the steps).
+# flies several closed loops of the same scenario *side by side*, one step of each in turn (in an order drawn
+# anew every step: a fixed rotation would let each controller run after the same neighbour and pay for its
+# cache-cold work), and times each `solve` with `time.process_time` (the CPU time of this process, which a
+# loaded machine inflates much less than the wall time) under one BLAS thread. What a controller computes once
+# per maneuver is done before the clock starts: the terminal weights of every heading (`precompute`), the
+# compiled rollout Jacobians of each horizon (`model.compile_rollouts`, `docs/design.md`, decision 13) and the
+# compiled functions of the fast route (`FastRoute.compile`, decision 17); otherwise a first run compiles them
+# in a background thread and runs the slower virtual machine meanwhile, and the steps would be charged for it.
 # The loop is that of `simulate`: the disturbance estimate is the last measured wind (footnote 1). Beside
 # the time it counts what no machine changes: the rollouts linearized (and their stage Jacobians), the passes
 # by the route that settled them (`"qp"`: the QP without the cone constraints; `"sqp"`: the cone program on
@@ -204,24 +206,24 @@ display(figures.sec53_cost_figure(sec53))
 # %% [markdown]
 # "ratio" is the mean CPU per step over the iterated controller's at $N = 3$ with 3 passes (the paper's
 # controller); "iter." is the passes per step for the package's controllers and the Newton iterations for
-# IPOPT. Measured on the whole maneuver (400 steps; a 2-core host shared with another job, load 1.4-2; the
-# ratios, not the milliseconds, are what carries over to another machine; `figures/sec53_cost.png` is this
-# run):
+# IPOPT. Measured on the whole maneuver (400 steps; a 2-core host at load 1, the controllers in an order
+# drawn anew every step; the ratios, not the milliseconds, are what carries over to another machine;
+# `figures/sec53_cost.png` is this run):
 #
 # | controller | N | RMS error | CPU ms per step, mean | median | p90 | mean, ratio to iterated N = 3 | rollouts / stage Jacobians | passes by route (qp, sqp, socp) |
 # |---|---:|---:|---:|---:|---:|---:|---:|---|
-# | plain NMPC (14) | 3 | 1.054 m | 0.56 | 0.53 | 0.65 | 0.40 | 1 / 3 | 1, 0, 0 |
-# | plain NMPC (14) | 5 | 0.800 m | 0.56 | 0.53 | 0.67 | 0.41 | 1 / 5 | 1, 0, 0 |
-# | plain NMPC (14) | 10 | 0.384 m | 0.82 | 0.79 | 0.93 | 0.60 | 1 / 10 | 1, 0, 0 |
-# | plain NMPC (14) | 15 | 0.173 m | 1.34 | 1.28 | 1.51 | 0.97 | 1 / 15 | 1, 0, 0 |
-# | plain NMPC (14) | 20 | 0.204 m | 1.64 | 1.47 | 1.85 | 1.19 | 1 / 20 | 1, 0, 0 |
-# | iterated robust NMPC, 1 pass | 3 | 1.054 m | 0.68 | 0.65 | 0.77 | 0.49 | 1 / 3 | 1, 0, 0 |
-# | iterated robust NMPC, 2 passes | 3 | 0.240 m | 0.93 | 0.89 | 1.07 | 0.68 | 2 / 6 | 2, 0, 0 |
-# | iterated robust NMPC, 3 passes (Algorithm 2) | 3 | 0.236 m | 1.38 | 1.34 | 1.64 | 1 | 3 / 9 | 2.43, 0.57, 0 |
-# | tube robust NMPC | 3 | 1.054 m | 0.52 | 0.50 | 0.56 | 0.38 | 1 / 3 | 1, 0, 0 |
-# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | 12.0 | 11.8 | 12.8 | 8.7 | - (6.0 iterations) | - |
-# | CasADi + IPOPT (the full NLP) | 10 | 0.112 m | 37.9 | 36.0 | 45.5 | 27.5 | - (6.3 iterations) | - |
-# | Cannon et al. | 3 | 0.244 m | 50.6 | 50.1 | 55.8 | 36.8 | 4 / 12 | 0, 0, 4 |
+# | plain NMPC (14) | 3 | 1.054 m | 0.45 | 0.39 | 0.64 | 0.37 | 1 / 3 | 1, 0, 0 |
+# | plain NMPC (14) | 5 | 0.800 m | 0.56 | 0.49 | 0.80 | 0.45 | 1 / 5 | 1, 0, 0 |
+# | plain NMPC (14) | 10 | 0.384 m | 0.96 | 0.87 | 1.32 | 0.78 | 1 / 10 | 1, 0, 0 |
+# | plain NMPC (14) | 15 | 0.173 m | 1.52 | 1.38 | 2.14 | 1.24 | 1 / 15 | 1, 0, 0 |
+# | plain NMPC (14) | 20 | 0.204 m | 1.98 | 1.66 | 2.65 | 1.62 | 1 / 20 | 1, 0, 0 |
+# | iterated robust NMPC, 1 pass | 3 | 1.054 m | 0.58 | 0.55 | 0.87 | 0.48 | 1 / 3 | 1, 0, 0 |
+# | iterated robust NMPC, 2 passes | 3 | 0.240 m | 0.84 | 0.80 | 1.20 | 0.69 | 2 / 6 | 2, 0, 0 |
+# | iterated robust NMPC, 3 passes (Algorithm 2) | 3 | 0.236 m | 1.23 | 1.11 | 1.82 | 1 | 3 / 9 | 2.43, 0.57, 0 |
+# | tube robust NMPC | 3 | 1.054 m | 0.54 | 0.51 | 0.81 | 0.44 | 1 / 3 | 1, 0, 0 |
+# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | 13.4 | 12.5 | 16.5 | 10.9 | - (6.0 iterations) | - |
+# | CasADi + IPOPT (the full NLP) | 10 | 0.112 m | 42.3 | 39.0 | 51.0 | 34.5 | - (6.3 iterations) | - |
+# | Cannon et al. | 3 | 0.244 m | 58.1 | 54.1 | 77.7 | 47.3 | 4 / 12 | 0, 0, 4 |
 #
 # The robust controllers linearize one rollout per pass; the reported tube (20) of the applied sequence
 # (`docs/design.md`, decision 9) comes with the fast route's one compiled call.
@@ -232,16 +234,17 @@ display(figures.sec53_cost_figure(sec53))
 #   match the iterated controller (the rule above: RMS within 2 %). The iterated controller stopped after
 #   one pass is plain NMPC (the same 1.054 m: at a first pass (15) and (21) do not bind); the second pass is
 #   what gains the factor, the third adds 2 % of accuracy.
-# - **The cost half: about equal with three passes, cheaper with two.** With the paper's three passes the
-#   iterated step at $N = 3$ costs 1.03 times plain NMPC at $N = 15$ in this run (mean CPU; 3.9 times before
-#   the fast route of issue 19; `benchmarks/bench_speed.py`, which times each controller alone, finds 1.2-1.3):
-#   three rollouts with their Jacobians, three QPs of 12 variables and, at 19 % of its passes, a cone program,
+# - **The cost half holds too, now.** With the paper's three passes the iterated step at $N = 3$ costs 0.81
+#   times plain NMPC at $N = 15$ in this run (mean CPU; 3.9 times before the fast route of issue 19;
+#   `benchmarks/bench_speed.py`, which times each controller alone, finds 0.87-0.91): three rollouts with their
+#   Jacobians, three QPs of 12 variables and, at 19 % of its passes, a cone program on the same 12 inputs,
 #   against one rollout of 15 stages and one QP of 60 variables. Stopped after two passes, as the paper
-#   suggests it could be, it flies 0.240 m, within the 2 % of the three-pass controller, at 0.69 times plain
+#   suggests it could be, it flies 0.240 m, within the 2 % of the three-pass controller, at 0.56 times plain
 #   NMPC $N = 15$'s cost. Plain NMPC at $N = 15$ is still more accurate (0.173 m).
-# - **Against the full NLP it holds clearly**: IPOPT at $N = 3$ (same accuracy, 0.244 m) costs 8.7 times the
-#   iterated step (the target of issue 19 is 10 times; not met on this run).
-# - **Cannon et al.'s algorithm is 37 times dearer, not "three or four"**: its tube adds $N n_x = 36$
+# - **Against the full NLP it holds clearly**: IPOPT at $N = 3$ (same accuracy, 0.244 m) costs 10.9 times the
+#   iterated step (13-14 times in `bench_speed.py`'s runs, which time each controller alone; the lockstep run
+#   of twelve controllers leaves every one of them with colder caches).
+# - **Cannon et al.'s algorithm is 47 times dearer, not "three or four"**: its tube adds $N n_x = 36$
 #   second-order cones that bind at every solve, so each of its 4 passes is a cone program for Clarabel (no
 #   pass is settled by the QP).
 #
@@ -479,9 +482,12 @@ assert all(r.completed and r.fallback_count == 0 for r in (explored["iterated"],
 # 3. Remark 2 argues that guaranteed stability lets $N$ shrink. Run plain and iterated robust NMPC at
 #    $N = 2$ under both readings with the controls. With $N = 2$ and the paper's reading, how many moves
 #    does plain NMPC really decide?
-# 4. Why do the paper's computational claims not carry over here? Read the columns qp, sqp and socp of
-#    the lockstep table with lesson 9's QP-first screening: a pass whose QP optimum satisfies every cone
-#    constraint is settled without the cone solver. How often does that happen for the iterated controller,
-#    and for Cannon et al., whose cones bound the linearization error of the tube at every state and
-#    stage? What would have to be true of the paper's implementation for its "three or four times" to
-#    hold, and for plain NMPC at $N = 15$ to cost more than the iterated controller at $N = 3$?
+# 4. Which of the paper's computational claims carry over here, and why? Read the columns qp, sqp and
+#    socp of the lockstep table with lesson 9's QP-first screening: a pass whose QP optimum satisfies every
+#    cone constraint is settled without the cone solver. How often does that happen for the iterated
+#    controller, and for Cannon et al., whose cones bound the linearization error of the tube at every state
+#    and stage? What would have to be true of the paper's implementation for its "three or four times" to
+#    hold? The iterated step at $N = 3$ is three passes of 12 inputs and plain NMPC at $N = 15$ one of 60:
+#    count the multiply-adds of each (a pass is a rollout with Jacobians and a condensed QP) and compare the
+#    ratio with the CPU ratio measured above; what does the difference say about where a pass's time goes
+#    (`benchmarks/README.md`, `bench_step_parts.py`)?
