@@ -189,3 +189,28 @@ def test_cannon_without_feedback_and_bad_arguments(model, climb):
     assert not ctrl.solve(np.zeros(12), x_ref, u_ref, np.zeros((3, 3))).fallback
     with pytest.raises(InvalidInputError, match="feedback"):
         CannonTubeNMPC(model, climb.Q, climb.R, feedback="pid")
+
+
+@pytest.mark.parametrize("qp_solver", ["DAQP", "piqp", 3])
+def test_cannon_refuses_a_qp_first_screening_before_any_work(model, climb, monkeypatch, qp_solver):
+    # The screening's QP has no value for beta and puts alpha at 0, which the tube inclusion never
+    # allows under wind (cannon._no_screening): the screened solve raised inside screening.py. The
+    # refusal must come before the envelope's Hessian bound and the compilation are paid for.
+    import contractive_mpc.baselines.cannon as cannon_module
+
+    def not_reached(*args, **kwargs):
+        raise AssertionError("the constructor did work before refusing qp_solver")
+
+    monkeypatch.setattr(cannon_module, "maneuver_remainder_bound", not_reached)
+    with pytest.raises(InvalidInputError, match=r"^qp_solver: expected None"):
+        CannonTubeNMPC(model, climb.Q, climb.R, horizon=3, wind_bound=climb.wind_bound, solver="CLARABEL",
+                       qp_solver=qp_solver)
+
+
+def test_cannon_reads_qp_solver_auto_as_no_screening_and_solves(model, climb):
+    # "auto" with solver "auto" used to screen with DAQP, the crash of the named combination.
+    ctrl = CannonTubeNMPC(model, climb.Q, climb.R, horizon=3, wind_bound=climb.wind_bound, qp_solver="auto")
+    assert ctrl.qp_solver is None
+    x_ref, u_ref = step_inputs(climb, k=5)
+    result = ctrl.solve(np.zeros(12), x_ref, u_ref, np.zeros((3, 3)))
+    assert not result.fallback and result.path == "socp"

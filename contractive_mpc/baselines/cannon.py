@@ -173,6 +173,40 @@ def _maneuver_remainder_bound(model: DiscreteModel, wind_bound: float, velocity:
     return RemainderBound.from_envelope(model, lower, upper)
 
 
+def _no_screening(qp_solver):
+    """``qp_solver`` for Cannon's problem: None (``"auto"`` reads as None); a named QP solver is refused.
+
+    The QP-first screening (:mod:`~contractive_mpc.algorithms.backends.screening`) cannot settle
+    a solve of this problem. Its QP leaves out the whole ``"tube"`` group (the group holds the
+    cones), so ``beta`` appears nowhere in the QP and has no value at its point: the cone check
+    cannot be evaluated (it raised on a None-valued expression). Nor would a value help: in the
+    QP, ``alpha`` only enters ``tube_weight * sum(alpha)`` and the ``"U (tube)"`` rows, which are
+    loosest at ``alpha = 0``, so the QP puts the tube at 0, and the tube inclusion needs
+    ``alpha_1 >= |B_d| rho`` with ``rho >= wind_bound > 0``. Screening would be one wasted QP
+    per pass at best.
+
+    Parameters
+    ----------
+    qp_solver : str or None
+        The argument as given.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    InvalidInputError
+        For anything other than None or ``"auto"``.
+    """
+    if qp_solver is None or (isinstance(qp_solver, str) and qp_solver.strip().upper() == "AUTO"):
+        return None
+    raise InvalidInputError(
+        f"qp_solver: expected None (or 'auto', which is None here) for CannonTubeNMPC, got {qp_solver!r}: the "
+        "QP-first screening cannot settle its problem (the QP without the tube cones leaves beta without a value "
+        "and puts the tube at alpha = 0, which the wind bound never allows); pass qp_solver=None")
+
+
 class FeedbackLaw(NamedTuple):
     """The tube's feedback law of one pass: ``u_i = u_centre[i] + K (x_i - x_centre[i]) + c[i]``.
 
@@ -220,7 +254,9 @@ class CannonTubeNMPC(PlainNMPC):
     tube_weight : float, optional
         Weight of ``sum(alpha)`` in the objective (selects the tightest tube).
     **kwargs
-        ``horizon``, ``terminal``, ``solver``, ``solver_options``.
+        ``horizon``, ``terminal``, ``solver``, ``solver_options``. ``qp_solver`` may only be None
+        or ``"auto"`` (both: no QP-first screening, which cannot settle this problem); a named QP
+        solver raises :class:`~contractive_mpc.errors.InvalidInputError` before anything is built.
 
     Attributes
     ----------
@@ -243,9 +279,7 @@ class CannonTubeNMPC(PlainNMPC):
                  tolerance: float = 0.1, tube_weight: float = 1e-6, **kwargs):
         if not isinstance(model, DiscreteModel):
             raise InvalidInputError(f"model: expected a DiscreteModel, got {type(model).__name__}")
-        # The tube inclusion is a cone constraint that binds at every solve (the objective
-        # shrinks the tube onto it), so the QP-first screening would only add a QP per solve.
-        kwargs.setdefault("qp_solver", None)
+        kwargs["qp_solver"] = _no_screening(kwargs.get("qp_solver"))
         self.wind_bound = positive_float("wind_bound", wind_bound)
         self.feedback = choice("feedback", feedback, FEEDBACKS)
         self.enforce_envelope = flag("enforce_envelope", enforce_envelope)
