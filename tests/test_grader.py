@@ -438,6 +438,23 @@ def test_public_check_does_nothing_inside_the_sandbox(capsys, monkeypatch):
     assert capsys.readouterr().out == ""
 
 
+def test_the_old_public_module_still_imports_with_a_deprecation_warning_and_the_same_objects():
+    import inspect
+
+    sys.modules.pop("contractive_mpc.grader.public", None)
+    with pytest.warns(DeprecationWarning, match=r"import contractive_mpc\.grader\.homework\.public instead") as rec:
+        # As a notebook cell does it (the statement, not importlib): the warning must point at the
+        # cell, or Python's default filters hide it from the student (they show __main__'s only).
+        exec(compile("from contractive_mpc.grader.public import check as old_check", "<code cell 1>", "exec"), {})
+    assert [w.filename for w in rec if issubclass(w.category, DeprecationWarning)] == ["<code cell 1>"]
+    old = sys.modules["contractive_mpc.grader.public"]
+    defined = {name for name, value in vars(public).items() if not name.startswith("_")
+               and inspect.isfunction(value) and value.__module__ == public.__name__}
+    assert set(old.__all__) == defined  # every public function of the new module, no more
+    for name in old.__all__:
+        assert getattr(old, name) is getattr(public, name), name
+
+
 # ============================================================================ messages
 def test_the_reference_gets_no_warning_about_what_the_handout_hands_out(capsys):
     # pendulum_jacobians hands out PendulumParameters from a forbidden module: the reference's
