@@ -546,6 +546,55 @@ def test_import_guard_refuses_forbidden_modules_and_keeps_handed_out_helpers():
         helpers._driver  # noqa: B018
 
 
+def test_the_import_guard_of_a_grading_allows_the_old_public_name_and_nothing_more():
+    import contractive_mpc
+    from contractive_mpc.grader.engine.harness import ImportGuard
+    from contractive_mpc.grader.homework.handouts import pendulum_jacobians as handout
+
+    with pytest.warns(DeprecationWarning):
+        sys.modules.pop("contractive_mpc.grader.public", None)
+        import contractive_mpc.grader.public as old
+    job = grading.sandbox_job(load_assignment("pendulum_jacobians"), [], [])
+    assert "contractive_mpc.grader.public" in job["preload"]  # the audit hook closes the package's files after
+    guard = ImportGuard(job["forbidden"], job["allowed"], {handout.__name__: handout.__all__}, "pendulum_jacobians",
+                        handout.__name__, handout.__all__)
+    assert not guard.refuses("contractive_mpc.grader.public")
+    for other in ("contractive_mpc.grader.cli", "contractive_mpc.grader.errors", "contractive_mpc.grader.engine",
+                  "contractive_mpc.grader.homework.checks", "contractive_mpc.grader.publicity"):
+        assert guard.refuses(other), other
+    guard.namespace = globals()  # code of the submission (here: this test) sees the views
+    view = guard.wrap(contractive_mpc)
+    assert view.grader.public.check is old.check is public.check
+    with pytest.raises(AttributeError, match="belongs to the grader"):
+        view.grader.engine  # noqa: B018
+
+
+def test_a_submission_importing_the_old_public_name_is_graded_and_the_grader_stays_closed(tmp_path):
+    # A notebook handed out before the move: its import cell names contractive_mpc.grader.public.
+    new = "from contractive_mpc.grader.homework.public import check"
+    old = "from contractive_mpc.grader.public import check"
+    text = build.solution_script("pendulum_jacobians")
+    assert text.count(new) == 1
+    text = text.replace(new, old) + (
+        "\n# %%\ntry:\n    import contractive_mpc.grader.engine.grading\nexcept ImportError as exc:\n"
+        "    print('still refused:', exc)\n")
+    sub = tmp_path / "pendulum_jacobians.py"
+    sub.write_text("# assignment: pendulum_jacobians\n" + text)
+    # The import guard and the audit hook are what is tested: they run the same as the grader's own
+    # user and without bubblewrap's view, which this also lets run where neither is available.
+    res = grade_submission(sub, "pendulum_jacobians", config=SandboxConfig(drop_privileges=False, view=False,
+                                                                           memory_mb=1024))
+    out = res["output"]
+    assert res["score"] == res["max_score"] == load_assignment("pendulum_jacobians").max_score, out
+    # The score alone does not tell (check() does nothing while grading): refused, the old import
+    # failed its cell with an ImportError and every check(...) cell with a NameError.
+    assert "Errors while running your code cells" not in out, out
+    refused = [line for line in out.splitlines() if line.startswith("Imports refused by the grader:")]
+    assert refused == ["Imports refused by the grader: contractive_mpc.grader.engine.grading"], out
+    assert "still refused: contractive_mpc.grader.engine.grading belongs to the grader" in out
+    assert "DeprecationWarning" not in out  # the grader's preload of the alias says nothing to the student
+
+
 # ============================================================================ the sandbox
 SANDBOX_CASES = ("exit_before_work", "os_exit", "fake_results", "read_solution", "monkeypatch_allclose",
                  "monkeypatch_cvxpy", "patch_checker", "delete_files", "print_megabytes", "memory_bomb",

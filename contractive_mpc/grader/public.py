@@ -2,7 +2,8 @@
 
 Notebooks handed out before the move import ``from contractive_mpc.grader.public import check``.
 Importing it warns (``DeprecationWarning``) and gives the same objects; it will be removed in a
-later release. Import ``contractive_mpc.grader.homework.public`` instead.
+later release. Import ``contractive_mpc.grader.homework.public`` instead. The grader allows this
+name in a submission too (:func:`~contractive_mpc.grader.engine.grading.sandbox_job`).
 """
 
 from __future__ import annotations

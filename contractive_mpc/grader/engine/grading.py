@@ -449,12 +449,14 @@ def sandbox_job(a: Assignment, cells: list, instances: list[dict], config: Sandb
     return {
         "exercise": a.name, "handout": a.handout.__name__,
         "forbidden": [*a.handout.EXERCISE.forbidden, "contractive_mpc.grader"],
-        "allowed": [a.handout.__name__, "contractive_mpc.grader.homework.public"],
+        # contractive_mpc.grader.public: the deprecated alias that notebooks handed out before the
+        # move to homework/ import (it re-exports homework.public and nothing else).
+        "allowed": [a.handout.__name__, "contractive_mpc.grader.homework.public", "contractive_mpc.grader.public"],
         # Everything the handed-out helpers may import is loaded before the submission runs,
         # so that the package's files can be closed to it (the audit hook refuses to open them).
         # contractive_mpc.codegen is imported lazily by discretization (its first rollout): before the hook.
         "preload": ["contractive_mpc", "contractive_mpc.codegen", "contractive_mpc.grader.homework.public",
-                    "contractive_mpc.grader.homework.checks", *handouts],
+                    "contractive_mpc.grader.public", "contractive_mpc.grader.homework.checks", *handouts],
         "blocked": [str(Path(contractive_mpc.__file__).resolve().parent), str(a.key.root.resolve())],
         "cells": [list(c) for c in cells], "instances": instances,
         "cell_seconds": round(max(CELL_FRACTION * timeout, 1.0), 3),
