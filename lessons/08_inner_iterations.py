@@ -305,7 +305,7 @@ for label, sc in maneuvers.items():
         closed[label, *v] = rows
 
 print(f"{'maneuver':<9} {'warm start':<11} {'bounds':<14} {'RMS |p|':>8} {'passes':>7} {'later':>6} {'infeasible':>10} "
-      f"{'(15) active':>11} {'max dual (15)':>13} {'(21) active':>11} {'J > J0(k)':>9} {'CPU/step':>9}")
+      f"{'(15) active':>11} {'max dual (15)':>13} {'J at (15)':>9} {'(21) active':>11} {'J > J0(k)':>9} {'CPU/step':>9}")
 table = {}
 for (label, warm, bnd), rows in closed.items():
     col = {key: np.array([r[key] for r in rows]) for key in rows[0] if key != "active"}
@@ -323,7 +323,7 @@ for (label, warm, bnd), rows in closed.items():
         "fallbacks": int(col["fallback"].sum()),
     }
     print(f"{label:<9} {warm:<11} {bnd:<14} {row['rms']:8.4f} {row['passes']:7.2f} {row['later']:6d} "
-          f"{row['infeasible']:10d} {row['active_15']:11d} {row['max_dual_15']:13.1e} {row['active_21']:11d} "
+          f"{row['infeasible']:10d} {row['active_15']:11d} {row['max_dual_15']:13.1e} {row['tight_15']:9d} {row['active_21']:11d} "
           f"{row['above_J0']:9d} {row['cpu_ms']:6.2f} ms")
 print(f"\n(15) at the accepted pass, against ACTIVE_DUAL_TOL = {ACTIVE_DUAL_TOL:g}:")
 for (label, warm, bnd), row in table.items():
@@ -337,19 +337,27 @@ print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previo
       f"{table['Sec. 5.1', 'paper', 'previous_pass']['min_dual_21_active']:.1e}")
 
 # %% [markdown]
-# Measured over the whole maneuvers (full mode; CPU times from the same machine as lesson 5's, shared with
-# other jobs, so read them as ratios within a maneuver):
+# Measured over the whole maneuvers (full mode, the package's defaults, so the fast route of
+# `docs/design.md`, decision 17; CPU times from a 2-core host at load 1, so read them as ratios within a
+# maneuver). "(15) active" is the log's flag (a multiplier above `ACTIVE_DUAL_TOL`), "J at (15)" the steps
+# where $\mathcal J$ is within $10^{-5}$ of (15)'s bound (`tight_15` below):
 #
-# | maneuver, warm start | bounds | RMS error | passes per instant | later passes | infeasible later passes | (15) active | (21) active | CPU ms per step |
-# |---|---|---:|---:|---:|---:|---:|---:|---:|
-# | Sec. 5.1, `"paper"` | `"previous_pass"` | 0.236 m | 3.00 | 800 | 0 | 0 | 227 | 4.2 |
-# | Sec. 5.1, `"paper"` | `"instant"` | 0.244 m | 3.00 | 800 | 0 | 0 | 0 | 1.9 |
-# | Sec. 5.1, `"hover"` | `"previous_pass"` | 0.243 m | 2.21 | 484 | 0 | 118 | 205 | 4.0 |
-# | Sec. 5.1, `"hover"` | `"instant"` | 0.242 m | 2.24 | 508 | 11 | 0 | 26 | 1.5 |
-# | Sec. 5.2, `"paper"` | `"previous_pass"` | 0.0207 m | 3.00 | 1300 | 0 | 0 | 46 | 2.2 |
-# | Sec. 5.2, `"paper"` | `"instant"` | 0.0219 m | 3.00 | 1300 | 0 | 0 | 0 | 2.0 |
-# | Sec. 5.2, `"hover"` | `"previous_pass"` | 0.0219 m | 1.17 | 113 | 0 | 56 | 23 | 1.0 |
-# | Sec. 5.2, `"hover"` | `"instant"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 0 | 1.0 |
+# | maneuver, warm start | bounds | RMS error | passes per instant | later passes | infeasible later passes | (15) active | J at (15) | (21) active | CPU ms per step |
+# |---|---|---:|---:|---:|---:|---:|---:|---:|---:|
+# | Sec. 5.1, `"paper"` | `"previous_pass"` | 0.236 m | 3.00 | 800 | 0 | 0 | 0 | 227 | 0.86 |
+# | Sec. 5.1, `"paper"` | `"instant"` | 0.244 m | 3.00 | 800 | 0 | 0 | 0 | 0 | 0.74 |
+# | Sec. 5.1, `"hover"` | `"previous_pass"` | 0.243 m | 2.21 | 484 | 0 | 0 | 173 | 201 | 0.65 |
+# | Sec. 5.1, `"hover"` | `"instant"` | 0.242 m | 2.24 | 508 | 11 | 0 | 0 | 26 | 0.58 |
+# | Sec. 5.2, `"paper"` | `"previous_pass"` | 0.0207 m | 3.00 | 1300 | 0 | 0 | 0 | 46 | 0.80 |
+# | Sec. 5.2, `"paper"` | `"instant"` | 0.0219 m | 3.00 | 1300 | 0 | 0 | 0 | 0 | 0.78 |
+# | Sec. 5.2, `"hover"` | `"previous_pass"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 103 | 18 | 0.38 |
+# | Sec. 5.2, `"hover"` | `"instant"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 0 | 0 | 0.38 |
+#
+# On the cvxpy path (`CONTRACTIVE_MPC_FAST_ROUTE=0`, Clarabel on the cone program) the same runs give the
+# same RMS errors to 1e-4 m, the same passes and infeasible passes, and the same "J at (15)" (174 and 103);
+# the "(15) active" column reads 94 and 53 for the two hover/`"previous_pass"` runs (0 elsewhere), "(21)
+# active" 202 and 23 there, and every step costs 2.3-5.5 times as much (4.75 ms for the first row). Why the
+# flags differ and the points do not is the last point below.
 #
 # No run has $\mathcal J$ above $\mathcal J_0(k)$ of (16) at any step. What the table says:
 #
@@ -362,19 +370,21 @@ print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previo
 # - **`"previous_pass"` never leaves a pass infeasible**, in any of the eight runs: $\tilde{\mathbf u} = 0$ attains
 #   its bounds at every pass, which is the proof of Theorem 3 ((41)-(42)). And its bounds do work: under the
 #   paper's reading (21) binds at the accepted pass at 227 of the 400 steps of Sec. 5.1 (46 of the 650 of Sec.
-#   5.2). That costs CPU time where it binds (the cone solver instead of the QP alone, lesson 9: about twice
-#   the time per step on Sec. 5.1, a few percent on the calm spiral) and buys a little tracking (4 % on
-#   Sec. 5.1, 5 % on Sec. 5.2).
-# - **(15) never binds under the paper's reading**, with either bound. Where (21) binds, the interior-point
-#   solver leaves a multiplier on (15) of at most $8.7 \cdot 10^{-5}$ (Sec. 5.1; $7.9 \cdot 10^{-5}$ on Sec. 5.2), a
-#   residue of its stopping tolerance while (15) keeps a relative margin of $4 \cdot 10^{-4}$ or more; (21)'s
-#   multipliers where it binds on Sec. 5.1 are $1.1 \cdot 10^{-3}$ and more. `ACTIVE_DUAL_TOL` $= 10^{-4}$
-#   (`algorithms.base`) lies between the two, so the log never counts (15) active there (lesson 6 reads the
-#   margins). Under the hover reading with `"previous_pass"` it is another matter: the previous pass's cost is
-#   a tight bound, and (15) really binds. The log flags it at 118 steps of Sec. 5.1 and 56 of Sec. 5.2, with
-#   multipliers up to 1.3 and 25 (not a residue) and a relative margin below $10^{-5}$ at 81 and 55 of them;
-#   on Sec. 5.1 nearly always together with (21) (2 steps without it), on the spiral mostly alone (38 of 56).
-#   The flag is a threshold on a multiplier, so near $10^{-4}$ it is a judgement: read it with the margin.
+#   5.2). That costs CPU time where it binds (a cone solve instead of the QP alone, lesson 9: 16 % more time
+#   per step on Sec. 5.1 on the fast route, about twice on the cvxpy path, a few percent on the calm spiral)
+#   and buys a little tracking (4 % on Sec. 5.1, 5 % on Sec. 5.2).
+# - **(15) never binds under the paper's reading**, with either bound. Where (21) binds, Clarabel's interior
+#   point (the cvxpy path) leaves a multiplier on (15) of at most $8.1 \cdot 10^{-5}$ (Sec. 5.1; $7.9 \cdot
+#   10^{-5}$ on Sec. 5.2), a residue of its stopping tolerance while (15) keeps a relative margin of
+#   $4 \cdot 10^{-4}$ or more; (21)'s multipliers where it binds on Sec. 5.1 are $1.1 \cdot 10^{-3}$ and more.
+#   `ACTIVE_DUAL_TOL` $= 10^{-4}$ (`algorithms.base`) lies between the two, so the log never counts (15)
+#   active there (lesson 6 reads the margins); the fast route's cone solve reports 0. Under the hover reading
+#   with `"previous_pass"` it is another matter: the previous pass's cost is a tight bound, and $\mathcal J$ sits
+#   at (15)'s bound at 173 steps of Sec. 5.1 and 103 of Sec. 5.2. On the cvxpy path the log flags (15) at 94
+#   and 53 of them, with multipliers up to 1.3 and 23 (not a residue) and a relative margin below $10^{-5}$ at 87
+#   and 53; on Sec. 5.1 nearly always together with (21) (3 steps without it), on the spiral mostly alone (38
+#   of 53). The flag is a threshold on a multiplier, so near $10^{-4}$ it is a judgement: read it with the
+#   margin.
 #
 #   **And the multiplier of (15) is not unique.** The problem minimizes $\mathcal J$ itself, and (15) is
 #   $\mathcal J \le \mathcal J_0$. If $(\lambda_{15}, \lambda_{21}, \mu)$ satisfy the KKT conditions at a point, so do
@@ -382,11 +392,11 @@ print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previo
 #   $(1+\lambda_{15})\nabla\mathcal J + \lambda_{21}\nabla g_{21} + \dots = 0$ by $1+\lambda_{15}$. So the same point is
 #   optimal without (15): minimizing $\mathcal J$ under $\mathcal J \le b$, the bound either holds at the optimum
 #   of the rest or makes the problem infeasible; it never moves the solution. Which multiplier a solver reports
-#   is its choice on that ray: Clarabel (the cvxpy path, which measured the 1.3 and 25 above) spreads the weight,
+#   is its choice on that ray: Clarabel (the cvxpy path, which measured the 1.3 and 23 above) spreads the weight,
 #   the package's certified cone solve of the fast route (decision 17) reports $\lambda_{15} = 0$, so on the
-#   fast route the "(15) active" column above stays near 0 even where $\mathcal J$ sits at its bound. The
-#   margin is the honest measure: the cell below counts the steps where $\mathcal J$ is within $10^{-5}$ of
-#   (15)'s bound (`tight_15`).
+#   fast route the "(15) active" column is 0 even where $\mathcal J$ sits at its bound, and "(21) active" counts
+#   the steps where Clarabel split the weight and left (21) under the threshold (18 against 23 on the spiral).
+#   The margin is the honest measure: "J at (15)" (`tight_15`), the same on both paths.
 #
 # **Why `"previous_pass"` is the default.** It is the bound of the proof of Theorem 3, the only one of the two
 # with which no later pass can be infeasible whatever the warm start, and with it each pass costs at most what
@@ -409,7 +419,7 @@ for (label, warm, bnd), row in table.items():
     if bnd == "previous_pass":
         assert row["infeasible"] == 0, (label, warm)                    # Theorem 3's bound: no later pass infeasible
         if warm == "hover":                                             # the previous pass's cost is tight: J at (15)'s bound
-            assert row["tight_15"] > 0, label                           # 81 and 55 steps measured (margin < 1e-5)
+            assert row["tight_15"] > 0, label                           # 173 and 103 steps measured (margin < 1e-5)
     elif warm == "paper":
         assert row["active_21"] == 0 and row["infeasible"] == 0, label  # the paper's J0(k) bounds nothing
 assert table["Sec. 5.1", "paper", "previous_pass"]["min_dual_21_active"] > 1e-3   # (21) binds (>= 1.1e-3 measured)
