@@ -166,6 +166,10 @@ def weight_factor(W: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(vals, 0.0, None))[:, None] * vecs.T
 
 
+#: At most this many exact equilibria are remembered beside the rounded keys (``TerminalWeights``).
+_EXACT_KEYS = 4096
+
+
 class TerminalWeights:
     """``P`` of (12) at the equilibrium nearest a predicted terminal state, with its factor.
 
@@ -191,6 +195,7 @@ class TerminalWeights:
 
     def __init__(self, model, Q, R, terminal="dare"):
         self.model, self.Q, self.R, self.terminal = model, Q, R, terminal
+        self._exact: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # exact equilibrium -> the weight of its key
         if not isinstance(terminal, str):
             P = weight_matrix("terminal", terminal, model.nx, definite=True)
             self._cache = {(): (P, weight_factor(P))}
@@ -214,11 +219,18 @@ class TerminalWeights:
             return self._cache[()]
         m = self.model.model
         x_eq = m.equilibrium_near(np.asarray(x_terminal, dtype=float))
-        # The equilibrium's bytes, rounded (+ 0.0 makes -0.0 and 0.0 one key): a lookup per pass of every step.
+        # A lookup per pass of every step: the equilibrium's exact bytes first, then its rounded bytes (+ 0.0
+        # makes -0.0 and 0.0 one key), under which the weight is computed and kept.
+        exact = x_eq.tobytes()
+        weights = self._exact.get(exact)
+        if weights is not None:
+            return weights
         key = (x_eq.round(9) + 0.0).tobytes()
         weights = self._cache.get(key)
         if weights is None:
             lin = linearize(self.model, np.tile(x_eq, (2, 1)), m.equilibrium_input()[None, :], np.zeros((1, m.nd)))
             P = terminal_weight(lin.A[0], lin.B_u[0], self.Q, self.R, method=self.terminal)
             weights = self._cache[key] = (P, weight_factor(P))
+        if len(self._exact) < _EXACT_KEYS:  # bounded: a model whose equilibria vary continuously fills no memory
+            self._exact[exact] = weights
         return weights

@@ -104,9 +104,14 @@ def check_finite_prediction(x: np.ndarray, n: int, *arrays: np.ndarray) -> None:
     *arrays : numpy.ndarray
         Further arrays that must be finite (the Jacobians along ``x``).
     """
-    base = x.base
-    if base is not None and all(a.base is base for a in arrays) and base.size == x.size + sum(a.size for a in arrays):
-        if np.isfinite(base).all():  # views of one vector (DiscreteModel.rollout_jacobians): one pass over it
+    base, size = x.base, x.size
+    for a in arrays:  # views of one vector (DiscreteModel.rollout_jacobians)? Then one pass over it
+        if base is None or a.base is not base:
+            base = None
+            break
+        size += a.size
+    if base is not None and base.size == size:
+        if np.isfinite(base).all():
             return
     elif np.isfinite(x).all() and all(np.isfinite(a).all() for a in arrays):
         return
@@ -156,29 +161,37 @@ class _StackedCall:
         return stage * nx * cols + rows * cols + col
 
     def _buffer(self):
-        """This thread's ``(buf, run, nonzeros of X, nonzeros of the Jacobians)``, the outputs' pointers set."""
+        """This thread's ``(run, arguments, nonzeros of X, nonzeros of the Jacobians)``, every pointer set once.
+
+        The arguments are copied into arrays the buffer owns: a pointer costs about 1.5 us to set from
+        Python (SWIG), a copy of a few dozen numbers a third of that.
+        """
         state = getattr(self._local, "buffer", None)
         if state is None:
             buf, run = self.fn.buffer()
+            args = [np.empty(self.fn.nnz_in(i)) for i in range(3)]
+            for i, arg in enumerate(args):
+                buf.set_arg(i, memoryview(arg))
             out = np.empty(sum(self.nnz))
             start = 0
             for i, k in enumerate(self.nnz):
                 buf.set_res(i, memoryview(out[start:start + k]))
                 start += k
-            state = self._local.buffer = (buf, run, out[:self.nnz[0]], out[self.nnz[0]:])
+            # buf is kept: the run function evaluates through it
+            state = self._local.buffer = (run, args, out[:self.nnz[0]], out[self.nnz[0]:], buf)
         return state
 
     def __call__(self, a0: np.ndarray, a1: np.ndarray, a2: np.ndarray, x0: np.ndarray | None = None) -> tuple:
         """``(X, A, B_u, B_d)``: views of one new vector, ``X`` (N, nx), or (N + 1, nx) led by ``x0`` when given.
 
-        Inputs C-contiguous float64 of the function's sizes. One vector holds the four arrays, so
-        that one finiteness check covers them (:func:`check_finite_prediction`).
+        Inputs float64 of the function's sizes (copied in). One vector holds the four arrays, so that
+        one finiteness check covers them (:func:`check_finite_prediction`).
         """
-        buf, run, x_nz, jac_nz = self._buffer()
-        buf.set_arg(0, memoryview(a0))
-        buf.set_arg(1, memoryview(a1))
-        buf.set_arg(2, memoryview(a2))
-        run()  # the argument pointers were set above: the buffer keeps raw pointers into these arrays
+        run, args, x_nz, jac_nz, _ = self._buffer()
+        args[0][:] = a0.reshape(-1)
+        args[1][:] = a1.reshape(-1)
+        args[2][:] = a2.reshape(-1)
+        run()
         n, nx = self.shapes[0][0], self.shapes[0][1]
         lead = 0 if x0 is None else nx
         start = lead + n * nx

@@ -276,7 +276,9 @@ def test_compiled_cone_functions_equal_the_numpy_forms(recorded):
         cone = fp.cone_data(data)
         y = rng.uniform(data.lower, data.upper)
         J, J_delta = conesolve.cone_values(cone, y)
-        assert np.allclose(fp.values(data.flat, y), (J, J_delta), rtol=1e-12, atol=0), name
+        J_c, J_delta_c, x_c = fp.values(data.flat, y, data.lin.x)
+        assert np.allclose((J_c, J_delta_c), (J, J_delta), rtol=1e-12, atol=0), name
+        np.testing.assert_allclose(x_c, data.lin.x + (data.S @ y).reshape(data.lin.x.shape), rtol=1e-13, atol=1e-12)
         b15, b21 = 1.1 * J, 0.9 * J_delta
         lam15, lam21, mu = 0.3, 1.7, rng.standard_normal(y.size)
         fp.evaluate.bind(data.flat)

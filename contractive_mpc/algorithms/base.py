@@ -736,7 +736,7 @@ class ConvexController:
         common = dict(status=sol.status, lin=lin, bounds=bounds, path=sol.path, solver=solver)
         if sol.du is None:
             return PassOutcome(accepted=False, **common)
-        x = lin.x + (data.S @ sol.du.ravel()).reshape(lin.x.shape)
+        x = sol.x if sol.x is not None else lin.x + (data.S @ sol.du.ravel()).reshape(lin.x.shape)
         fields = {"J_delta": sol.J_delta} if route.tube else {}
         return PassOutcome(accepted=True, u=lin.u + sol.du, x=x, J=sol.J, fields=MappingProxyType(fields),
                            active=route.active(sol, bounds.J0, bounds.J0_delta, ACTIVE_DUAL_TOL, ACTIVE_MARGIN_TOL),

@@ -213,7 +213,8 @@ class FastRoute:
         tuple of str
         """
         out = []
-        if sol.mu is not None and float(np.max(np.abs(sol.mu))) > dual_tol:
+        mu = [] if sol.mu is None else sol.mu.tolist()  # a dozen numbers: Python's max is cheaper than numpy's
+        if mu and (max(mu) > dual_tol or -min(mu) > dual_tol):
             out.append("U")
         if sol.path != "qp":  # the screening's QP point has the cones' multipliers at 0 exactly
             cones = (("(15)", sol.lam15, sol.J, J0), ("(21)", sol.lam21, sol.J_delta, J0_delta))

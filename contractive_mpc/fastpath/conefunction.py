@@ -96,12 +96,13 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
 
 
 def build_value_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
-    """``(data, y) -> (J, J^Delta)``: the cost (12) and the worst-case cost (21) at the input moves ``y``.
+    """``(data, z) -> (J, J^Delta, x)``: the costs and the prediction at the input moves ``y``, ``z = (y, x^r)``.
 
     The checks of (15) and (21) at the box QP's point (:mod:`.fastpass`, step 3) and the cost
     of a pass without cones: ``J = |M y + m|^2`` and
     ``J^Delta = J + 2 sum_i c_i |r_i| + sum_i c_i^2`` (:mod:`.conesolve`), ``data`` the pass
-    function's output vector.
+    function's output vector; and the pass's prediction ``x = x^r + S y`` (the LTV model (9)
+    along the rollout ``x^r``, (N + 1, nx) C order), which the pass reports.
 
     Parameters
     ----------
@@ -116,7 +117,8 @@ def build_value_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     n = N * nu
     shapes = output_shapes(N, nx, nu, nd)
     data = ca.MX.sym("data", sum(int(np.prod(v)) for v in shapes.values()))
-    y = ca.MX.sym("y", n)
+    z = ca.MX.sym("z", n + (N + 1) * nx)
+    y, x_lin = z[:n], z[n:]
     a = split_vector(data, shapes)
     r = ca.mtimes(a["M"].T, y) + a["m"]
     c = a["weights"]
@@ -124,11 +126,12 @@ def build_value_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     J = ca.sumsqr(r)
     blocks = [r[i * nx:(i + 1) * nx] for i in range(N)] + [r[rows - nx:rows]]
     J_delta = J + 2 * sum(c[i] * ca.norm_2(b) for i, b in enumerate(blocks)) + ca.sumsqr(c)
-    return ca.Function(f"values_N{N}", [data, y], [ca.vertcat(J, J_delta)], ["data", "y"], ["out"])
+    x = x_lin + ca.mtimes(a["S"].T, y)  # a["S"] is S' (split_vector), S stage by stage
+    return ca.Function(f"values_N{N}", [data, z], [ca.vertcat(J, J_delta, x)], ["data", "z"], ["out"])
 
 
 class ValueFunction:
-    """:func:`build_value_function`, compiled: ``J`` and ``J^Delta`` at one point, one call.
+    """:func:`build_value_function`, compiled: ``J``, ``J^Delta`` and the prediction at one point, one call.
 
     Parameters
     ----------
@@ -141,33 +144,43 @@ class ValueFunction:
     """
 
     def __init__(self, N: int, nx: int, nu: int, nd: int, compiled="auto", data_nonzero=None):
-        self.n = N * nu
+        self.n, self.shape = N * nu, (N + 1, nx)
+        self.size = sum(int(np.prod(v)) for v in output_shapes(N, nx, nu, nd).values())
         self.compiled = CompiledFunction(build_value_function(N, nx, nu, nd), N, compiled, "value function",
                                          nonzero=None if data_nonzero is None else (data_nonzero, None))
 
-    def __call__(self, flat: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-        """``(J, J_delta)`` at ``y`` for the pass whose output vector is ``flat`` (:attr:`PassData.flat`).
+    def __call__(self, flat: np.ndarray, y: np.ndarray, x_lin: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """``(J, J_delta, x)`` at ``y`` for the pass whose output vector is ``flat`` (:attr:`PassData.flat`).
 
         Parameters
         ----------
         flat : numpy.ndarray
         y : numpy.ndarray, shape (N nu,)
+        x_lin : numpy.ndarray, shape (N + 1, nx)
+            The rollout the pass is linearized along (``PassData.lin.x``).
 
         Returns
         -------
         J, J_delta : float
+        x : numpy.ndarray, shape (N + 1, nx)
+            ``x^r + S y``, a new array.
         """
         b, new = self.compiled.buffer()
-        if new:
-            b.arrays["y"], b.arrays["out"] = np.empty(self.n), np.empty(2)
-            b.buf.set_arg(1, memoryview(b.arrays["y"]))
+        n = self.n
+        if new:  # every pointer set once; the arguments are copied in (a pointer costs more from Python)
+            b.arrays["data"], b.arrays["z"] = np.empty(self.size), np.empty(n + x_lin.size)
+            b.arrays["out"] = np.empty(2 + x_lin.size)
+            b.buf.set_arg(0, memoryview(b.arrays["data"]))
+            b.buf.set_arg(1, memoryview(b.arrays["z"]))
             b.buf.set_res(0, memoryview(b.arrays["out"]))
-        b.arrays["data"] = flat  # kept alive while the buffer points into it
-        b.buf.set_arg(0, memoryview(flat))
-        b.arrays["y"][:] = y
+        b.arrays["data"][:] = flat
+        z = b.arrays["z"]
+        z[:n] = y
+        z[n:] = x_lin.reshape(-1)
         b.run()
-        J, J_delta = b.arrays["out"].tolist()
-        return J, J_delta
+        out = b.arrays["out"]
+        J, J_delta = out[:2].tolist()
+        return J, J_delta, out[2:].reshape(self.shape).copy()
 
 
 class ConeFunction:

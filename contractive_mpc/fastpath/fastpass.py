@@ -64,6 +64,9 @@ class PassSolution:
         Solver iterations (DAQP's, plus the sequential QP's).
     certificate : dict or None
         The KKT residuals of the cone solve (:func:`.conesolve.kkt_residuals`), when one ran.
+    x : numpy.ndarray or None, shape (N + 1, nx)
+        The prediction of the LTV model (9) under ``du`` (``x^r + S du``), where the box QP's point
+        settled the pass (the caller forms it otherwise).
     """
 
     status: str
@@ -76,6 +79,7 @@ class PassSolution:
     mu: np.ndarray | None = None
     iterations: int = 0
     certificate: dict | None = None
+    x: np.ndarray | None = None
 
 
 class FastPass:
@@ -206,14 +210,14 @@ class FastPass:
         iterations = int(info["iterations"])
         # J and J^Delta at the QP point, one compiled call (the cone function also forms the Lagrangian's
         # Hessian, which only the cone solve needs).
-        J, J_delta = self.values(data.flat, y)
+        J, J_delta, x = self.values(data.flat, y, data.lin.x)
         has15, has21 = "(15)" in self.cones, "(21)" in self.cones
         rtol = 1.0 + self.screen_rtol
         # (15), (21) in their cone form |r| <= sqrt(b), as the screening checks them (backends/screening.py).
         ok15 = not has15 or math.sqrt(J) <= math.sqrt(b15) * rtol
         if ok15 and (not has21 or math.sqrt(J_delta) <= math.sqrt(b21) * rtol):
             return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", J,
-                                J_delta if has21 else float("nan"), mu=mu, iterations=iterations)
+                                J_delta if has21 else float("nan"), mu=mu, iterations=iterations, x=x)
         cone = self.cone_data(data)
         # Only the cones the class has: a missing one gets a bound no point reaches.
         b15, b21 = (b15 if has15 else _BIG), (b21 if has21 else _BIG)
