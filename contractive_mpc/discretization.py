@@ -36,6 +36,7 @@ per process and reason; the results are the same, only slower.
 
 from __future__ import annotations
 
+import math
 import numbers
 import os
 import threading
@@ -92,6 +93,30 @@ def check_model_type(model, cls: type, expected: str):
     return model
 
 
+_ZEROS: dict[int, np.ndarray] = {}
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of a 1-D float array is finite, in one dot product.
+
+    ``a @ 0`` is NaN exactly when ``a`` holds a NaN or an infinity (``inf * 0`` is NaN) and 0
+    otherwise, whatever the magnitudes: one BLAS call, a third of ``np.isfinite(a).all()``'s time
+    on the few hundred numbers of a rollout.
+
+    Parameters
+    ----------
+    a : numpy.ndarray, shape (n,)
+
+    Returns
+    -------
+    bool
+    """
+    zeros = _ZEROS.get(a.size)
+    if zeros is None:
+        zeros = _ZEROS[a.size] = np.zeros(a.size)
+    return not math.isnan(a @ zeros)
+
+
 def check_finite_prediction(x: np.ndarray, n: int, *arrays: np.ndarray) -> None:
     """Raise :class:`~contractive_mpc.errors.NonFinitePredictionError` unless ``x`` and ``arrays`` are finite.
 
@@ -111,7 +136,7 @@ def check_finite_prediction(x: np.ndarray, n: int, *arrays: np.ndarray) -> None:
             break
         size += a.size
     if base is not None and base.size == size:
-        if np.isfinite(base).all():
+        if all_finite(base):
             return
     elif np.isfinite(x).all() and all(np.isfinite(a).all() for a in arrays):
         return

@@ -81,4 +81,4 @@ class PassOutcome:
     @property
     def step(self) -> float:
         """``||u* - u^r||_inf``: how far the solution moved from the linearization inputs (Step 6)."""
-        return float(np.max(np.abs(self.u - self.lin.u))) if self.accepted else float("nan")
+        return float(np.abs(self.u - self.lin.u).max()) if self.accepted else float("nan")

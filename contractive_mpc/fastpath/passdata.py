@@ -358,11 +358,12 @@ class PassFunction:
         self._constants = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in constants.values()])
         self._sizes = [int(np.prod(shapes[k])) for k in ARGUMENTS]
         self._p_size = sum(self._sizes)
-        # The outputs as views of one flat array, in the order of output_shapes: (offset, size, shape).
+        # The outputs as views of one flat array, in the order of output_shapes: (offset, size, shape); the
+        # vectors are slices as they are (shape None), the matrices reshaped.
         self._layout, offset = [], 0
         for shape in output_shapes(N, nx, nu, nd).values():
             size = int(np.prod(shape))
-            self._layout.append((offset, size, shape))
+            self._layout.append((offset, size, shape if len(shape) > 1 else None))
             offset += size
         self._out_size = offset
         # The zeros compiled in (compiled.scalar_form): the Jacobians' structural zeros and the constants' zeros.
@@ -411,7 +412,7 @@ class PassFunction:
         b.run()
         out = b.arrays["out"].copy()  # new for the caller, who keeps it (a pass's data outlives the next call)
         S, M, m, H, f, lower, upper, width, weights, J0, J0_delta = (
-            out[o:o + k].reshape(shape) for o, k, shape in self._layout)
+            out[o:o + k] if shape is None else out[o:o + k].reshape(shape) for o, k, shape in self._layout)
         return PassData(lin=lin, S=S, M=M, m=m, H=H, f=f, lower=lower, upper=upper, width=width, weights=weights,
                         J0=float(J0[0]), J0_delta=float(J0_delta[0]), flat=out)
 

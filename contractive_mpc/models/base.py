@@ -10,6 +10,7 @@ differentiates a model itself.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from functools import cached_property
 
@@ -101,7 +102,7 @@ class Model(ABC):
     def _check_state_for_equilibrium(self, x) -> np.ndarray:
         """``x`` as an (nx,) float array; NonFinitePredictionError when it is NaN/inf, InvalidInputError else."""
         if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self.nx,):  # a prediction's terminal state
-            if not np.isfinite(x).all():
+            if not all(map(math.isfinite, x.tolist())):  # a dozen numbers: cheaper in Python than in numpy
                 raise NonFinitePredictionError("x: the state is not finite (NaN or inf): the prediction diverged, "
                                                "no equilibrium stands for it")
             return x
