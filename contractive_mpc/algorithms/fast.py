@@ -43,6 +43,7 @@ import os
 
 import numpy as np
 
+from ..discretization import all_finite
 from ..fastpath.fastpass import FastPass, PassSolution
 from ..fastpath.tubefunction import TubeFunction
 from ..linearization import Linearization
@@ -170,7 +171,7 @@ class FastRoute:
             (the caller's linearization then raises as it always did).
         """
         x_pred, width = self.tube_function(x, u, d)
-        if not (np.isfinite(x_pred).all() and np.isfinite(width).all()):
+        if not all_finite(x_pred.base.reshape(-1)):  # both are views of one new array
             return None
         return x_pred - width, x_pred + width
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
@@ -78,7 +79,11 @@ class PassOutcome:
     active: tuple[str, ...] = ()
     fields: Mapping = field(default_factory=lambda: MappingProxyType({}))
 
-    @property
+    @cached_property
     def step(self) -> float:
         """``||u* - u^r||_inf``: how far the solution moved from the linearization inputs (Step 6)."""
-        return float(np.abs(self.u - self.lin.u).max()) if self.accepted else float("nan")
+        if not self.accepted:
+            return float("nan")
+        # A dozen numbers: Python's max over floats is cheaper than numpy's reduction; computed once
+        # (iterate reads it at Step 6 and for SolveResult.iteration_steps).
+        return max(map(abs, (self.u - self.lin.u).ravel().tolist()), default=0.0)

@@ -98,15 +98,14 @@ class TubeFunction:
             New arrays; non-finite where the prediction is (the caller checks).
         """
         b, new = self.compiled.buffer()
-        if new:
-            b.arrays["p"] = np.empty(self._p_size)
+        if new:  # every pointer set once (a pointer set from Python costs more than a copy of these numbers)
+            b.arrays["p"], b.arrays["out"] = np.empty(self._p_size), np.empty(2 * (self.horizon + 1) * self.nx)
             b.buf.set_arg(0, memoryview(b.arrays["p"]))
             b.buf.set_arg(1, memoryview(self._constants))
+            b.buf.set_res(0, memoryview(b.arrays["out"]))
         np.concatenate([np.ravel(x), np.ravel(u), np.ravel(d)], out=b.arrays["p"])
-        out = np.empty(2 * (self.horizon + 1) * self.nx)
-        b.buf.set_res(0, memoryview(out))
         b.run()
-        x_pred, width = out.reshape(2, self.horizon + 1, self.nx)
+        x_pred, width = b.arrays["out"].reshape(2, self.horizon + 1, self.nx).copy()
         return x_pred, width
 
 
