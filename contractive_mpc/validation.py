@@ -254,9 +254,10 @@ def as_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:
         If ``value`` is not an array of real numbers (strings, bools, complex numbers and
         objects are refused), has another shape, or contains NaN or inf.
     """
-    if type(value) is np.ndarray and value.dtype == _FLOAT64 and value.shape == shape:
-        # The per-step path (a float array of the exact shape, no None in it): nothing to convert.
-        if not np.isfinite(value).all():
+    if type(value) is np.ndarray and value.dtype == _FLOAT64 and value.shape == shape and value.flags.c_contiguous:
+        # The per-step path (a float array of the exact shape, no None in it): nothing to convert. Its
+        # finiteness in one dot product: ``a @ 0`` is NaN exactly where an entry is NaN or inf.
+        if math.isnan(value.reshape(-1) @ np.zeros(value.size)):
             raise InvalidInputError(f"{name}: contains NaN or inf")
         return value
     if isinstance(value, (str, bytes)):

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
@@ -79,11 +78,16 @@ class PassOutcome:
     active: tuple[str, ...] = ()
     fields: Mapping = field(default_factory=lambda: MappingProxyType({}))
 
-    @cached_property
+    @property
     def step(self) -> float:
         """``||u* - u^r||_inf``: how far the solution moved from the linearization inputs (Step 6)."""
-        if not self.accepted:
-            return float("nan")
-        # A dozen numbers: Python's max over floats is cheaper than numpy's reduction; computed once
-        # (iterate reads it at Step 6 and for SolveResult.iteration_steps).
-        return max(map(abs, (self.u - self.lin.u).ravel().tolist()), default=0.0)
+        # Computed once (iterate reads it at Step 6 and for SolveResult.iteration_steps), kept in the
+        # instance's __dict__ (the frozen dataclass's fields stay as they are; functools.cached_property
+        # takes a lock in Python 3.11 that costs more than the computation).
+        step = self.__dict__.get("_step")
+        if step is None:
+            # A dozen numbers: Python's max over floats is cheaper than numpy's reduction.
+            step = (max(map(abs, (self.u - self.lin.u).ravel().tolist()), default=0.0) if self.accepted
+                    else float("nan"))
+            self.__dict__["_step"] = step
+        return step
