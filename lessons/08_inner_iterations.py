@@ -344,19 +344,19 @@ print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previo
 #
 # | maneuver, warm start | bounds | RMS error | passes per instant | later passes | infeasible later passes | (15) active | J at (15) | (21) active | CPU ms per step |
 # |---|---|---:|---:|---:|---:|---:|---:|---:|---:|
-# | Sec. 5.1, `"paper"` | `"previous_pass"` | 0.236 m | 3.00 | 800 | 0 | 0 | 0 | 227 | 0.86 |
-# | Sec. 5.1, `"paper"` | `"instant"` | 0.244 m | 3.00 | 800 | 0 | 0 | 0 | 0 | 0.74 |
-# | Sec. 5.1, `"hover"` | `"previous_pass"` | 0.243 m | 2.21 | 484 | 0 | 0 | 173 | 201 | 0.65 |
-# | Sec. 5.1, `"hover"` | `"instant"` | 0.242 m | 2.24 | 508 | 11 | 0 | 0 | 26 | 0.58 |
-# | Sec. 5.2, `"paper"` | `"previous_pass"` | 0.0207 m | 3.00 | 1300 | 0 | 0 | 0 | 46 | 0.80 |
-# | Sec. 5.2, `"paper"` | `"instant"` | 0.0219 m | 3.00 | 1300 | 0 | 0 | 0 | 0 | 0.78 |
-# | Sec. 5.2, `"hover"` | `"previous_pass"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 103 | 18 | 0.38 |
-# | Sec. 5.2, `"hover"` | `"instant"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 0 | 0 | 0.38 |
+# | Sec. 5.1, `"paper"` | `"previous_pass"` | 0.236 m | 3.00 | 800 | 0 | 0 | 0 | 227 | 0.72 |
+# | Sec. 5.1, `"paper"` | `"instant"` | 0.244 m | 3.00 | 800 | 0 | 0 | 0 | 0 | 0.61 |
+# | Sec. 5.1, `"hover"` | `"previous_pass"` | 0.243 m | 2.21 | 484 | 0 | 0 | 173 | 201 | 0.56 |
+# | Sec. 5.1, `"hover"` | `"instant"` | 0.242 m | 2.24 | 508 | 11 | 0 | 0 | 26 | 0.49 |
+# | Sec. 5.2, `"paper"` | `"previous_pass"` | 0.0207 m | 3.00 | 1300 | 0 | 0 | 0 | 46 | 0.65 |
+# | Sec. 5.2, `"paper"` | `"instant"` | 0.0219 m | 3.00 | 1300 | 0 | 0 | 0 | 0 | 0.63 |
+# | Sec. 5.2, `"hover"` | `"previous_pass"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 103 | 18 | 0.33 |
+# | Sec. 5.2, `"hover"` | `"instant"` | 0.0219 m | 1.17 | 113 | 0 | 0 | 0 | 0 | 0.33 |
 #
 # On the cvxpy path (`CONTRACTIVE_MPC_FAST_ROUTE=0`, Clarabel on the cone program) the same runs give the
 # same RMS errors to 1e-4 m, the same passes and infeasible passes, and the same "J at (15)" (174 and 103);
 # the "(15) active" column reads 94 and 53 for the two hover/`"previous_pass"` runs (0 elsewhere), "(21)
-# active" 202 and 23 there, and every step costs 2.3-5.5 times as much (4.75 ms for the first row). Why the
+# active" 202 and 23 there, and every step costs 2.8-7.9 times as much (4.75 ms for the first row). Why the
 # flags differ and the points do not is the last point below.
 #
 # No run has $\mathcal J$ above $\mathcal J_0(k)$ of (16) at any step. What the table says:
@@ -370,7 +370,7 @@ print(f"smallest multiplier of (21) where it is flagged, Sec. 5.1, paper, previo
 # - **`"previous_pass"` never leaves a pass infeasible**, in any of the eight runs: $\tilde{\mathbf u} = 0$ attains
 #   its bounds at every pass, which is the proof of Theorem 3 ((41)-(42)). And its bounds do work: under the
 #   paper's reading (21) binds at the accepted pass at 227 of the 400 steps of Sec. 5.1 (46 of the 650 of Sec.
-#   5.2). That costs CPU time where it binds (a cone solve instead of the QP alone, lesson 9: 16 % more time
+#   5.2). That costs CPU time where it binds (a cone solve instead of the QP alone, lesson 9: 18 % more time
 #   per step on Sec. 5.1 on the fast route, about twice on the cvxpy path, a few percent on the calm spiral)
 #   and buys a little tracking (4 % on Sec. 5.1, 5 % on Sec. 5.2).
 # - **(15) never binds under the paper's reading**, with either bound. Where (21) binds, Clarabel's interior
