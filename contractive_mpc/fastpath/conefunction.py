@@ -23,6 +23,13 @@ from .conesolve import _BIG, BOX_TOL, KKT_TOL
 from .passdata import output_shapes, split_vector
 
 
+def _data_symbol(N: int, nx: int, nu: int, nd: int) -> tuple[ca.MX, dict[str, ca.MX]]:
+    """The pass function's output vector as a symbol, and its named blocks (:func:`.passdata.split_vector`)."""
+    shapes = output_shapes(N, nx, nu, nd)
+    data = ca.MX.sym("data", sum(int(np.prod(v)) for v in shapes.values()))
+    return data, split_vector(data, shapes)
+
+
 def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     """``(data, z) -> out``: at one primal-dual point, the cone program's values, certificate and next subproblem.
 
@@ -53,10 +60,8 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
         Named ``cone_N<N>``.
     """
     n = N * nu
-    shapes = output_shapes(N, nx, nu, nd)
-    data = ca.MX.sym("data", sum(int(np.prod(v)) for v in shapes.values()))
+    data, a = _data_symbol(N, nx, nu, nd)
     z = ca.MX.sym("z", 2 * n + 4)
-    a = split_vector(data, shapes)
     M, m, H, f, c = a["M"].T, a["m"], a["H"], a["f"], a["weights"]
     lower, upper = a["lower"], a["upper"]
     y, lam15, lam21, mu, b15, b21 = z[:n], z[n], z[n + 1], z[n + 2:2 * n + 2], z[2 * n + 2], z[2 * n + 3]
@@ -115,11 +120,9 @@ def build_value_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
         Named ``values_N<N>``.
     """
     n = N * nu
-    shapes = output_shapes(N, nx, nu, nd)
-    data = ca.MX.sym("data", sum(int(np.prod(v)) for v in shapes.values()))
+    data, a = _data_symbol(N, nx, nu, nd)
     z = ca.MX.sym("z", n + (N + 1) * nx)
     y, x_lin = z[:n], z[n:]
-    a = split_vector(data, shapes)
     r = ca.mtimes(a["M"].T, y) + a["m"]
     c = a["weights"]
     rows = r.shape[0]
