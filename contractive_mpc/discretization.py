@@ -158,8 +158,8 @@ class _StackedCall:
     once from the sparsity patterns, whose (N, nx, ncols) views are returned.
 
     One buffer per Python thread (creating one costs about 3.5 us, a tenth of a compiled
-    N = 3 call); every call sets its three argument pointers before it runs, and every
-    returned array is new (callers keep them, e.g. one
+    N = 3 call), its pointers set once into arrays it owns; every call copies its arguments
+    in, and every returned array is new (callers keep them, e.g. one
     :class:`~contractive_mpc.linearization.Linearization` per pass of Algorithm 2).
     """
 
