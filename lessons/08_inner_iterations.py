@@ -173,7 +173,7 @@ else:
 # %% [markdown]
 # ## The loop of homework 4 and the package's
 #
-# Homework 4 (`contractive_mpc/grader/handouts/algorithm2_loop.py`) asks for Algorithm 2 as a loop
+# Homework 4 (`contractive_mpc/grader/homework/handouts/algorithm2_loop.py`) asks for Algorithm 2 as a loop
 # `iterate(solve, u0, eps, max_iterations)` over a callable `solve(u) -> u*` that does Steps 2-5 (linearize
 # along `u`, solve once, return `u + du*`, or `None` when the solve failed). The package's `cm.iterate` is the
 # same loop, with `solve` spelled out in the public pass methods of every problem class
