@@ -36,7 +36,6 @@ per process and reason; the results are the same, only slower.
 
 from __future__ import annotations
 
-import math
 import numbers
 import os
 import threading
@@ -47,7 +46,7 @@ import numpy as np
 
 from .errors import InvalidInputError, InvalidTypeError, NonFinitePredictionError
 from .models.base import Model
-from .validation import as_array, positive_float, positive_int
+from .validation import all_finite, as_array, positive_float, positive_int
 
 #: Values of ``DiscreteModel(..., compiled=...)``.
 COMPILED_MODES = ("auto", True, False)
@@ -91,30 +90,6 @@ def check_model_type(model, cls: type, expected: str):
     if not isinstance(model, cls):
         raise InvalidTypeError(f"model: expected {expected}, got {type(model).__name__} {model!r:.60}")
     return model
-
-
-_ZEROS: dict[int, np.ndarray] = {}
-
-
-def all_finite(a: np.ndarray) -> bool:
-    """Whether every entry of a 1-D float array is finite, in one dot product.
-
-    ``a @ 0`` is NaN exactly when ``a`` holds a NaN or an infinity (``inf * 0`` is NaN) and 0
-    otherwise, whatever the magnitudes: one BLAS call, a third of ``np.isfinite(a).all()``'s time
-    on the few hundred numbers of a rollout.
-
-    Parameters
-    ----------
-    a : numpy.ndarray, shape (n,)
-
-    Returns
-    -------
-    bool
-    """
-    zeros = _ZEROS.get(a.size)
-    if zeros is None:
-        zeros = _ZEROS[a.size] = np.zeros(a.size)
-    return not math.isnan(a @ zeros)
 
 
 def check_finite_prediction(x: np.ndarray, n: int, *arrays: np.ndarray) -> None:

@@ -43,10 +43,10 @@ import os
 
 import numpy as np
 
-from ..discretization import all_finite
 from ..fastpath.fastpass import FastPass, PassSolution
 from ..fastpath.tubefunction import TubeFunction
 from ..linearization import Linearization
+from ..validation import all_finite
 
 #: Environment variable that turns the fast route off when set to "0".
 ROUTE_ENV = "CONTRACTIVE_MPC_FAST_ROUTE"
@@ -171,7 +171,7 @@ class FastRoute:
             (the caller's linearization then raises as it always did).
         """
         x_pred, width = self.tube_function(x, u, d)
-        if not all_finite(x_pred.base.reshape(-1)):  # both are views of one new array
+        if not (all_finite(x_pred.reshape(-1)) and all_finite(width.reshape(-1))):
             return None
         return x_pred - width, x_pred + width
 

@@ -10,7 +10,6 @@ differentiates a model itself.
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from functools import cached_property
 
@@ -18,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import NonFinitePredictionError
-from ..validation import as_array
+from ..validation import all_finite, as_array
 
 
 class Model(ABC):
@@ -102,7 +101,7 @@ class Model(ABC):
     def _check_state_for_equilibrium(self, x) -> np.ndarray:
         """``x`` as an (nx,) float array; NonFinitePredictionError when it is NaN/inf, InvalidInputError else."""
         if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self.nx,):  # a prediction's terminal state
-            if not all(map(math.isfinite, x.tolist())):  # a dozen numbers: cheaper in Python than in numpy
+            if not all_finite(x):
                 raise NonFinitePredictionError("x: the state is not finite (NaN or inf): the prediction diverged, "
                                                "no equilibrium stands for it")
             return x
