@@ -294,9 +294,11 @@ class DiscreteModel:
     @cached_property
     def _jacobian(self) -> ca.Function:
         x, u, d, xn = self._symbolic
-        return ca.Function(
-            "F_jac", [x, u, d], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u), ca.jacobian(xn, d)]
-        )
+        nx, nu = self.nx, self.nu
+        # Reverse mode (ad_weight 1): one adjoint sweep per state, nx = 12, for the nz = 19 columns of
+        # (11) at once; forward mode sweeps per column (docs/design.md, decision 13: the operation counts).
+        jac = ca.jacobian(xn, ca.vertcat(x, u, d), {"helper_options": {"ad_weight": 1.0}})
+        return ca.Function("F_jac", [x, u, d], [xn, jac[:, :nx], jac[:, nx:nx + nu], jac[:, nx + nu:]])
 
     @cached_property
     def _hessian(self) -> ca.Function:

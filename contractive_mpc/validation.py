@@ -252,7 +252,7 @@ def all_finite(a: np.ndarray) -> bool:
     zeros = _ZEROS.get(a.size)
     if zeros is None:
         zeros = _ZEROS[a.size] = np.zeros(a.size)
-    return not math.isnan(a @ zeros)
+    return not math.isnan(a.dot(zeros))  # the method: half the dispatch of `@`
 
 
 def as_array(name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:

@@ -733,14 +733,12 @@ class ConvexController:
         self._solved = True
         self._last_path = "qp" if sol.path == "qp" else "socp"
         solver = "DAQP" if sol.path == "qp" else "DAQP-SQP"
-        common = dict(status=sol.status, lin=lin, bounds=bounds, path=sol.path, solver=solver)
         if sol.du is None:
-            return PassOutcome(accepted=False, **common)
+            return PassOutcome(False, sol.status, lin, bounds, sol.path, solver)
         x = sol.x if sol.x is not None else lin.x + (data.S @ sol.du.ravel()).reshape(lin.x.shape)
-        fields = {"J_delta": sol.J_delta} if route.tube else {}
-        return PassOutcome(accepted=True, u=lin.u + sol.du, x=x, J=sol.J, fields=MappingProxyType(fields),
-                           active=route.active(sol, bounds.J0, bounds.J0_delta, ACTIVE_DUAL_TOL, ACTIVE_MARGIN_TOL),
-                           **common)
+        fields = MappingProxyType({"J_delta": sol.J_delta} if route.tube else {})
+        active = route.active(sol, bounds.J0, bounds.J0_delta, ACTIVE_DUAL_TOL, ACTIVE_MARGIN_TOL)
+        return PassOutcome(True, sol.status, lin, bounds, sol.path, solver, lin.u + sol.du, x, sol.J, active, fields)
 
     def conclude(self, passes: tuple[PassOutcome, ...], accepted: PassOutcome | None, instant: PassBounds, *,
                  x: np.ndarray, d: np.ndarray, start: float, **fields) -> SolveResult:

@@ -213,15 +213,15 @@ class FastRoute:
         -------
         tuple of str
         """
-        out = []
         mu = [] if sol.mu is None else sol.mu.tolist()  # a dozen numbers: Python's max is cheaper than numpy's
-        if mu and (max(mu) > dual_tol or -min(mu) > dual_tol):
-            out.append("U")
-        if sol.path != "qp":  # the screening's QP point has the cones' multipliers at 0 exactly
-            cones = (("(15)", sol.lam15, sol.J, J0), ("(21)", sol.lam21, sol.J_delta, J0_delta))
-            for label, lam, value, bound in cones:
-                if label in self.cones and lam > dual_tol and 1.0 - np.sqrt(value / bound) < margin_tol:
-                    out.append(label)
+        box = bool(mu) and (max(mu) > dual_tol or -min(mu) > dual_tol)
+        if sol.path == "qp":  # the screening's QP point has the cones' multipliers at 0 exactly
+            return ("U",) if box else ()
+        out = ["U"] if box else []
+        cones = (("(15)", sol.lam15, sol.J, J0), ("(21)", sol.lam21, sol.J_delta, J0_delta))
+        for label, lam, value, bound in cones:
+            if label in self.cones and lam > dual_tol and 1.0 - np.sqrt(value / bound) < margin_tol:
+                out.append(label)
         return tuple(out)
 
     # ------------------------------------------------------------------ the cvxpy objects

@@ -169,19 +169,16 @@ class ValueFunction:
             ``x^r + S y``, a new array.
         """
         b, new = self.compiled.buffer()
-        n = self.n
         if new:  # every pointer set once; the arguments are copied in (a pointer costs more from Python)
-            b.arrays["data"], b.arrays["z"] = np.empty(self.size), np.empty(n + x_lin.size)
-            b.arrays["out"] = np.empty(2 + x_lin.size)
-            b.buf.set_arg(0, memoryview(b.arrays["data"]))
-            b.buf.set_arg(1, memoryview(b.arrays["z"]))
-            b.buf.set_res(0, memoryview(b.arrays["out"]))
-        b.arrays["data"][:] = flat
-        z = b.arrays["z"]
-        z[:n] = y
-        z[n:] = x_lin.reshape(-1)
+            n = self.n
+            data, z, out = np.empty(self.size), np.empty(n + x_lin.size), np.empty(2 + x_lin.size)
+            b.buf.set_arg(0, memoryview(data))
+            b.buf.set_arg(1, memoryview(z))
+            b.buf.set_res(0, memoryview(out))
+            b.arrays["views"] = (data, z[:n], z[n:].reshape(self.shape), out)
+        data, y_in, x_in, out = b.arrays["views"]
+        data[...], y_in[...], x_in[...] = flat, y, x_lin
         b.run()
-        out = b.arrays["out"]
         J, J_delta = out[:2].tolist()
         return J, J_delta, out[2:].reshape(self.shape).copy()
 

@@ -126,6 +126,10 @@ class FastPass:
                                       data_nonzero=self.function.nonzero_out) if compiled_cones else None)
         self.values = ValueFunction(self.horizon, model.nx, model.nu, model.nd, compiled,
                                     data_nonzero=self.function.nonzero_out)
+        import daqp  # here, not at the package's import (the cvxpy path does not need it)
+
+        self._daqp_solve = daqp.solve
+        self._has15, self._has21 = "(15)" in self.cones, "(21)" in self.cones
         self.screen_rtol = float(screen_rtol)
         self.daqp_settings = {"primal_tol": conesolve.BOX_TOL, **(daqp_settings or {})}
         self.cone_iterations = int(cone_iterations)
@@ -197,12 +201,10 @@ class FastPass:
             return PassSolution(status, None, "qp", float("nan"), float("nan"))
 
     def _solve(self, data, b15, b21, fallback) -> PassSolution:
-        import daqp
-
         if self._empty_box:  # infeasible as it stands (as DaqpCondensed says)
             return PassSolution("infeasible", None, "qp", float("nan"), float("nan"))
-        y, _, exitflag, info = daqp.solve(data.H, data.f, self._no_rows, data.upper, data.lower, self._sense,
-                                          **self.daqp_settings)
+        y, _, exitflag, info = self._daqp_solve(data.H, data.f, self._no_rows, data.upper, data.lower, self._sense,
+                                                **self.daqp_settings)
         if exitflag <= 0:
             return PassSolution("infeasible" if exitflag == -1 else "solver_error", None, "qp", float("nan"),
                                 float("nan"), iterations=int(info["iterations"]))
@@ -211,7 +213,7 @@ class FastPass:
         # J and J^Delta at the QP point, one compiled call (the cone function also forms the Lagrangian's
         # Hessian, which only the cone solve needs).
         J, J_delta, x = self.values(data.flat, y, data.lin.x)
-        has15, has21 = "(15)" in self.cones, "(21)" in self.cones
+        has15, has21 = self._has15, self._has21
         rtol = 1.0 + self.screen_rtol
         # (15), (21) in their cone form |r| <= sqrt(b), as the screening checks them (backends/screening.py).
         ok15 = not has15 or math.sqrt(J) <= math.sqrt(b15) * rtol

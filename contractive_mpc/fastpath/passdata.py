@@ -44,8 +44,6 @@ both maneuvers.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi as ca
 import numpy as np
 
@@ -55,9 +53,11 @@ from ..linearization import Linearization
 from .compiled import CompiledFunction, structural_nonzeros
 
 
-@dataclass
 class PassData:
-    """The outputs of one evaluation (views of one new vector; see the module docstring).
+    """The outputs of one evaluation: one new vector, and its parts as views (see the module docstring).
+
+    Only ``lin``, ``flat``, ``J0`` and ``J0_delta`` are stored; each array below is a view of
+    ``flat`` made when it is read (a pass on the box QP reads four of the nine).
 
     Attributes
     ----------
@@ -81,23 +81,31 @@ class PassData:
     J0, J0_delta : float
         Cost (12) and worst-case cost (21) at ``y = 0``.
     flat : numpy.ndarray
-        Every output in one vector (the fields above are views of it), in the order of
-        :func:`output_shapes`: the argument of the cone function (:mod:`.conefunction`).
+        Every output in one vector, in the order of :func:`output_shapes`: the argument of the
+        cone function (:mod:`.conefunction`).
     """
 
-    lin: Linearization
-    S: np.ndarray
-    M: np.ndarray
-    m: np.ndarray
-    H: np.ndarray
-    f: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    width: np.ndarray
-    weights: np.ndarray
-    J0: float
-    J0_delta: float
-    flat: np.ndarray
+    __slots__ = ("lin", "flat", "J0", "J0_delta", "_layout")
+
+    def __init__(self, lin: Linearization, flat: np.ndarray, layout: dict[str, tuple[int, int, tuple | None]]):
+        self.lin, self.flat, self._layout = lin, flat, layout
+        self.J0 = float(flat[layout["J0"][0]])
+        self.J0_delta = float(flat[layout["J0_delta"][0]])
+
+    def _part(self, name: str) -> np.ndarray:
+        start, size, shape = self._layout[name]
+        part = self.flat[start:start + size]
+        return part if shape is None else part.reshape(shape)
+
+    S = property(lambda self: self._part("S"), doc="``dx = S y``.")
+    M = property(lambda self: self._part("M"), doc="``r = M y + m``.")
+    m = property(lambda self: self._part("m"), doc="``r`` at ``y = 0``.")
+    H = property(lambda self: self._part("H"), doc="``2 M'M``.")
+    f = property(lambda self: self._part("f"), doc="``2 M'm``.")
+    lower = property(lambda self: self._part("lower"), doc="Lower bound of the box on ``y``.")
+    upper = property(lambda self: self._part("upper"), doc="Upper bound of the box on ``y``.")
+    width = property(lambda self: self._part("width"), doc="Tube half-widths of (20).")
+    weights = property(lambda self: self._part("weights"), doc="``|L_Q w_i|``, ``|L_P w_N|``.")
 
 
 def remainder_blocks(M: np.ndarray, nx: int, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -357,15 +365,19 @@ class PassFunction:
                 raise InvalidInputError(f"{name}: expected shape {shapes[name]}, got {np.shape(value)}")
         self._constants = np.concatenate([np.ravel(np.asarray(v, dtype=float)) for v in constants.values()])
         self._sizes = [int(np.prod(shapes[k])) for k in ARGUMENTS]
+        self._shapes = {k: shapes[k] for k in ARGUMENTS}
         self._p_size = sum(self._sizes)
-        # The outputs as views of one flat array, in the order of output_shapes: (offset, size, shape); the
-        # vectors are slices as they are (shape None), the matrices reshaped.
-        self._layout, offset = [], 0
-        for shape in output_shapes(N, nx, nu, nd).values():
+        # Where each output lies in the one flat array, in the order of output_shapes: name -> (offset, size,
+        # shape); the vectors are slices as they are (shape None), the matrices reshaped (PassData).
+        self._layout, offset = {}, 0
+        for name, shape in output_shapes(N, nx, nu, nd).items():
             size = int(np.prod(shape))
-            self._layout.append((offset, size, shape if len(shape) > 1 else None))
+            self._layout[name] = (offset, size, shape if len(shape) > 1 else None)
             offset += size
         self._out_size = offset
+        # The rollout's one vector [x | A | B_u | B_d] (DiscreteModel.rollout_jacobians) is the argument vector's
+        # first block as it is: copied in one piece when a linearization's arrays are its views.
+        self._rollout_size = sum(self._sizes[:4])
         # The zeros compiled in (compiled.scalar_form): the Jacobians' structural zeros and the constants' zeros.
         jac = jacobian_nonzeros(model, N)
         p_nonzero = np.concatenate([jac[k].ravel() if k in jac else np.ones(size, dtype=bool)
@@ -402,19 +414,28 @@ class PassFunction:
         """
         b, new = self.compiled.buffer()
         if new:
-            b.arrays["p"], b.arrays["out"] = np.empty(self._p_size), np.empty(self._out_size)
-            b.buf.set_arg(0, memoryview(b.arrays["p"]))
+            p = np.empty(self._p_size)
+            b.arrays["p"], b.arrays["out"] = p, np.empty(self._out_size)
+            b.buf.set_arg(0, memoryview(p))
             b.buf.set_arg(1, memoryview(self._constants))
             b.buf.set_res(0, memoryview(b.arrays["out"]))
-        p = b.arrays["p"]
-        np.concatenate([lin.x.ravel(), lin.A.ravel(), lin.B_u.ravel(), lin.B_d.ravel(), lin.u.ravel(), lin.d.ravel(),
-                        np.ravel(x_ref), np.ravel(u_ref), np.ravel(L_P)], out=p)
+            # Each argument's view of p, in its numpy shape: an assignment into a view made once costs a third
+            # of np.concatenate's call; the rollout's first four in one piece besides (below).
+            views, start = {}, 0
+            for name, size in zip(ARGUMENTS, self._sizes, strict=True):
+                views[name] = p[start:start + size].reshape(self._shapes[name])
+                start += size
+            b.arrays["views"] = (p[:self._rollout_size], *(views[k] for k in ARGUMENTS))
+        rollout, x, A, B_u, B_d, u, d, x_ref_in, u_ref_in, L_P_in = b.arrays["views"]
+        base = lin.x.base
+        if base is not None and base.size == rollout.size and lin.B_d.base is base:  # a rollout's views, in order
+            rollout[...] = base
+        else:
+            x[...], A[...], B_u[...], B_d[...] = lin.x, lin.A, lin.B_u, lin.B_d
+        u[...], d[...], x_ref_in[...], u_ref_in[...], L_P_in[...] = lin.u, lin.d, x_ref, u_ref, L_P
         b.run()
-        out = b.arrays["out"].copy()  # new for the caller, who keeps it (a pass's data outlives the next call)
-        S, M, m, H, f, lower, upper, width, weights, J0, J0_delta = (
-            out[o:o + k] if shape is None else out[o:o + k].reshape(shape) for o, k, shape in self._layout)
-        return PassData(lin=lin, S=S, M=M, m=m, H=H, f=f, lower=lower, upper=upper, width=width, weights=weights,
-                        J0=float(J0[0]), J0_delta=float(J0_delta[0]), flat=out)
+        # new for the caller, who keeps it (a pass's data outlives the next call)
+        return PassData(lin, b.arrays["out"].copy(), self._layout)
 
 __all__ = [
     "ARGUMENTS", "CONSTANTS", "PassData", "PassFunction", "build_pass_function", "jacobian_nonzeros", "output_shapes",
