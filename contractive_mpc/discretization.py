@@ -128,8 +128,8 @@ class _StackedCall:
     The CasADi function returns ``X`` as an (nx, N) matrix and each Jacobian as the
     horizontal stack of N blocks, column-major, with structural zeros left out. In C order
     an (nx, N) column-major matrix is the (N, nx) array the package uses. The outputs are
-    written into one vector the buffer owns (its pointers set once); a call copies ``X`` out
-    and scatters the Jacobians' nonzeros into one new zero vector, by one index map computed
+    written into one vector the buffer owns (its pointers set once); a call scatters every
+    nonzero (``X``'s and the Jacobians') into one new zero vector, by one index map computed
     once from the sparsity patterns, whose (N, nx, ncols) views are returned.
 
     One buffer per Python thread (creating one costs about 3.5 us, a tenth of a compiled
@@ -149,7 +149,10 @@ class _StackedCall:
         self.scatter = np.concatenate([offset + self._destinations(fn.sparsity_out(k + 1), nx, c)
                                        for k, (c, offset) in enumerate(zip(cols, offsets, strict=True))])
         out0 = fn.sparsity_out(0)
-        self.x_dest = None if out0.is_dense() else self._destinations(out0, nx, 1)  # a sparse X is scattered too
+        x_dest = np.arange(n * nx) if out0.is_dense() else self._destinations(out0, nx, 1)  # a sparse X too
+        # Where every output nonzero goes in the one new vector [x0 | X | A | B_u | B_d], by whether x0 leads it.
+        self.dest = {lead: np.concatenate([lead + x_dest, lead + n * nx + self.scatter]) for lead in (0, nx)}
+        self.total = {lead: lead + n * nx + sum(self.sizes) for lead in (0, nx)}
 
     @staticmethod
     def _destinations(sp: ca.Sparsity, nx: int, cols: int) -> np.ndarray:
@@ -178,7 +181,7 @@ class _StackedCall:
                 buf.set_res(i, memoryview(out[start:start + k]))
                 start += k
             # buf is kept: the run function evaluates through it
-            state = self._local.buffer = (run, args, out[:self.nnz[0]], out[self.nnz[0]:], buf)
+            state = self._local.buffer = (run, args, out, buf)
         return state
 
     def __call__(self, a0: np.ndarray, a1: np.ndarray, a2: np.ndarray, x0: np.ndarray | None = None) -> tuple:
@@ -187,26 +190,21 @@ class _StackedCall:
         Inputs float64 of the function's sizes (copied in). One vector holds the four arrays, so that
         one finiteness check covers them (:func:`check_finite_prediction`).
         """
-        run, args, x_nz, jac_nz, _ = self._buffer()
+        run, args, out, _ = self._buffer()
         args[0][:] = a0.reshape(-1)
         args[1][:] = a1.reshape(-1)
         args[2][:] = a2.reshape(-1)
         run()
-        n, nx = self.shapes[0][0], self.shapes[0][1]
+        nx = self.shapes[0][1]
         lead = 0 if x0 is None else nx
-        start = lead + n * nx
-        flat = np.zeros(start + self.sizes[0] + self.sizes[1] + self.sizes[2])
+        flat = np.zeros(self.total[lead])
         if x0 is not None:
             flat[:nx] = x0
-        if self.x_dest is None:
-            flat[lead:start] = x_nz
-        else:
-            flat[lead + self.x_dest] = x_nz
-        jac = flat[start:]
-        jac[self.scatter] = jac_nz
-        a, b = self.sizes[0], self.sizes[0] + self.sizes[1]
-        return (flat[:start].reshape(-1, nx), jac[:a].reshape(self.shapes[0]), jac[a:b].reshape(self.shapes[1]),
-                jac[b:].reshape(self.shapes[2]))
+        flat[self.dest[lead]] = out
+        start = self.total[lead] - sum(self.sizes)
+        a, b = start + self.sizes[0], start + self.sizes[0] + self.sizes[1]
+        return (flat[:start].reshape(-1, nx), flat[start:a].reshape(self.shapes[0]), flat[a:b].reshape(self.shapes[1]),
+                flat[b:].reshape(self.shapes[2]))
 
 
 class DiscreteModel:

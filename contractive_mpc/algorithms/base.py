@@ -311,7 +311,7 @@ class ConvexController:
         try:
             lower, upper = (np.asarray(b, dtype=float) for b in model.model.state_envelope)
             mask = np.asarray(model.model.envelope_states, dtype=bool)
-            self._envelope = (np.where(mask, lower, -np.inf), np.where(mask, upper, np.inf))
+            self._envelope = (np.where(mask, lower, -np.inf).tolist(), np.where(mask, upper, np.inf).tolist())
         except (NotImplementedError, TypeError, AttributeError):
             self._envelope = None
         self._user_groups: dict[str, tuple[tuple, cp.Expression | None]] = {}
@@ -644,9 +644,10 @@ class ConvexController:
                    as_array("u_ref", u_ref, (N, nu)), as_array("d", d, (N, nd)))
         if self._envelope is not None:
             lower, upper = self._envelope
-            outside = (checked[0] < lower) | (checked[0] > upper)
-            if outside.any():  # solvable, but the linearization and the tube's remainder bound are not for it
-                names = [self.model.model.state_names[i] for i in np.flatnonzero(outside)]
+            # A dozen numbers: a comparison of Python floats costs a fifth of numpy's three calls.
+            outside = [i for i, (v, lo, hi) in enumerate(zip(checked[0].tolist(), lower, upper)) if v < lo or v > hi]
+            if outside:  # solvable, but the linearization and the tube's remainder bound are not for it
+                names = [self.model.model.state_names[i] for i in outside]
                 warnings.warn(f"x: the state is outside the model's flight envelope in {', '.join(names)}; the "
                               "LTV model (9) and the remainder bound of (20) are not meant for it", RuntimeWarning,
                               stacklevel=3)

@@ -55,6 +55,11 @@ ROUTE_ENV = "CONTRACTIVE_MPC_FAST_ROUTE"
 ROUTE_SOLVERS = {False: ("DAQP", None), True: ("CLARABEL", "DAQP")}
 
 
+def _no_fallback(data) -> None:
+    """The fast pass's fallback here: None, and the caller takes the cvxpy path (``FastRoute.solve``)."""
+    return None
+
+
 def ineligibility(ctrl) -> str | None:
     """Why the fast route does not apply to a controller, or None when it does (module docstring).
 
@@ -96,7 +101,7 @@ class FastRoute:
         self.ctrl = ctrl
         self.cones = tuple(type(ctrl).fast_cones)
         remainder = getattr(ctrl, "remainder", None)
-        self.tube = "(21)" in self.cones
+        self.contractive, self.tube = "(15)" in self.cones, "(21)" in self.cones
         self.fast = FastPass(ctrl.model, ctrl.horizon, ctrl._L_Q, ctrl._L_R, ctrl.u_lower, ctrl.u_upper,
                              cones=self.cones, remainder_M=None if remainder is None else remainder.M,
                              wind_bound=getattr(ctrl, "wind_bound", 0.0), compiled=ctrl.model.compiled)
@@ -194,8 +199,8 @@ class FastRoute:
             takes the cvxpy path).
         """
         data = self.data(lin, x_ref, u_ref)
-        sol = self.fast.solve(data, J0 if "(15)" in self.cones else None, J0_delta if self.tube else None,
-                              fallback=lambda _: None)
+        sol = self.fast.solve(data, J0 if self.contractive else None, J0_delta if self.tube else None,
+                              fallback=_no_fallback)
         return None if sol is None else (data, sol)
 
     def active(self, sol: PassSolution, J0: float, J0_delta: float, dual_tol: float, margin_tol: float) -> tuple:

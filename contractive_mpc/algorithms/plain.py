@@ -107,7 +107,9 @@ class PlainNMPC(ConvexController):
         -------
         numpy.ndarray, shape (N, nu)
         """
-        u0 = u_ref.copy() if self._previous is None else np.vstack([self._previous[1:], u_ref[-1:]])
+        u0 = u_ref.copy()  # the last move is the reference input's (then the reading's, below)
+        if self._previous is not None:
+            u0[:-1] = self._previous[1:]
         if self.warm_start_reading == "paper":
             u0[-1] = 0.0
         return u0

@@ -41,9 +41,10 @@ CONE_LABELS = ("(15)", "(21)")
 CONE_FUNCTION_MAX_HORIZON = 5
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class PassSolution:
-    """The answer of one pass (:meth:`FastPass.solve`).
+    """The answer of one pass (:meth:`FastPass.solve`); a record of slots (made at every pass: a frozen
+    dataclass's ``__init__`` costs twice as much).
 
     Attributes
     ----------

@@ -99,13 +99,18 @@ class TubeFunction:
         """
         b, new = self.compiled.buffer()
         if new:  # every pointer set once (a pointer set from Python costs more than a copy of these numbers)
-            b.arrays["p"], b.arrays["out"] = np.empty(self._p_size), np.empty(2 * (self.horizon + 1) * self.nx)
-            b.buf.set_arg(0, memoryview(b.arrays["p"]))
+            p, out = np.empty(self._p_size), np.empty(2 * (self.horizon + 1) * self.nx)
+            b.buf.set_arg(0, memoryview(p))
             b.buf.set_arg(1, memoryview(self._constants))
-            b.buf.set_res(0, memoryview(b.arrays["out"]))
-        np.concatenate([np.ravel(x), np.ravel(u), np.ravel(d)], out=b.arrays["p"])
+            b.buf.set_res(0, memoryview(out))
+            nx, nu = self.nx, u.shape[1]
+            n_u = self.horizon * nu
+            # the arguments' views of p, in their numpy shapes (an assignment into a view made once is cheap)
+            b.arrays["views"] = (p[:nx], p[nx:nx + n_u].reshape(u.shape), p[nx + n_u:].reshape(d.shape), out)
+        x_in, u_in, d_in, out = b.arrays["views"]
+        x_in[...], u_in[...], d_in[...] = x, u, d
         b.run()
-        x_pred, width = b.arrays["out"].reshape(2, self.horizon + 1, self.nx).copy()
+        x_pred, width = out.reshape(2, self.horizon + 1, self.nx).copy()
         return x_pred, width
 
 
