@@ -97,6 +97,9 @@ def number(name: str, value, *, minimum: float | None = None, maximum: float | N
     InvalidInputError
         If ``value`` is not a real number or is out of range; the message names ``name``.
     """
+    if type(value) is float and math.isfinite(value) and (minimum is None or value > minimum or (
+            value == minimum and not exclusive_minimum)) and (maximum is None or value <= maximum):
+        return value  # the common case, before the message is composed (a step checks its options)
     if expected is None:
         parts = ["a finite number" if finite else "a number"]
         if minimum is not None:
@@ -147,6 +150,8 @@ def integer(name: str, value, *, minimum: int | None = None, maximum: int | None
     -------
     int
     """
+    if type(value) is int and (minimum is None or value >= minimum) and (maximum is None or value <= maximum):
+        return value  # the common case, before the message is composed (a step checks its options)
     if expected is None:
         expected = "an integer"
         if minimum is not None and maximum is not None:

@@ -207,6 +207,7 @@ class ConeFunction:
         self.compiled = CompiledFunction(build_cone_function(N, nx, nu, nd), N, compiled, "cone function",
                                          nonzero=None if data_nonzero is None else (data_nonzero, None))
         self._data = None
+        self._binding = 0
 
     @property
     def mode(self) -> str:
@@ -221,6 +222,7 @@ class ConeFunction:
             :attr:`PassData.flat` of the pass.
         """
         self._data = flat
+        self._binding += 1  # each buffer copies the data in at its next call
 
     def __call__(self, y: np.ndarray, lam15: float = 0.0, lam21: float = 0.0, mu: np.ndarray | None = None,
                  b15: float = _BIG, b21: float = _BIG):
@@ -236,15 +238,17 @@ class ConeFunction:
         n = self.n
         if new:
             b.arrays["z"], b.arrays["out"] = np.zeros(2 * n + 4), np.empty(7 + n * n + 3 * n + 2 * (n + 2))
+            b.arrays["data"] = np.empty(self._data.size)
+            b.buf.set_arg(0, memoryview(b.arrays["data"]))
             b.buf.set_arg(1, memoryview(b.arrays["z"]))
             b.buf.set_res(0, memoryview(b.arrays["out"]))
             out = b.arrays["out"]
             o = 7 + n * n
             b.arrays["views"] = (out[7:o].reshape(n, n), out[o:o + n], out[o + n:o + 3 * n].reshape(2, n),
                                  out[o + 3 * n:o + 4 * n + 2], out[o + 4 * n + 2:])
-        if b.arrays.get("data") is not self._data:
-            b.arrays["data"] = self._data
-            b.buf.set_arg(0, memoryview(self._data))
+        if b.arrays.get("binding") != self._binding:  # copied in once per bind (a pointer costs more to set)
+            b.arrays["data"][...] = self._data
+            b.arrays["binding"] = self._binding
         z = b.arrays["z"]
         z[:n] = y
         z[n], z[n + 1] = lam15, lam21
