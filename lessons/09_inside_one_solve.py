@@ -332,6 +332,9 @@ for label, kwargs in ways.items():
 # Named alone, SCS settles every step, and its first-order accuracy shows in the RMS error's last digits;
 # behind the screening, the QP settles the steps where (15) is inactive (every one here, `docs/design.md`,
 # decision 1) and SCS is never called: the results are the QP's, whatever cone solver stands behind it.
+# With the defaults (the fast route, `docs/design.md`, decision 17) even the QP solver is not called here:
+# the QP's minimizer without the input box, $-H^{-1} f$, already lies in the box, so it is the QP's
+# solution, and the result names it `CHOLESKY` (the factorization that gave it).
 #
 # ## 4. How (15) reaches the solver
 #
@@ -379,7 +382,7 @@ assert by_pass[0].count("qp") == len(by_pass[0]) and 0 < passes.count("qp") < le
 assert all(r.fallback_count == 0 and r.completed for _, r in runs.values()) and deviation < 1e-2
 assert gap < 1e-5 and iterations["cone |r| <= sqrt(J0)"] <= iterations["literal J <= J0"]
 assert set(named_runs["SCS named"].solved_by) == {"SCS"}                      # a named solver solves every step
-assert set(named_runs["auto (screened)"].solved_by) == {"DAQP"}              # the default screens (15) with a QP
+assert set(named_runs["auto (screened)"].solved_by) <= {"DAQP", "CHOLESKY"}  # the default screens (15) with a QP
 assert set(named_runs["SCS named, DAQP screening"].solved_by) <= {"DAQP", "SCS"}
 
 # %% [markdown]

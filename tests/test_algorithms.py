@@ -406,7 +406,8 @@ def test_a_named_solver_solves_every_problem_and_the_result_says_which(model, cl
     assert (named.solver, named.qp_solver) == ("SCS", None)
     assert (screened.solver, screened.qp_solver) == ("SCS", "DAQP")
     a, n, s = auto.solve(*step), named.solve(*step), screened.solve(*step)
-    assert (a.path, a.solver) == ("qp", "DAQP")
+    # the fast route: the QP's minimizer without the box lies inside it here, and settles the step (fastpath)
+    assert (a.path, a.solver) == ("qp", "CHOLESKY")
     assert (n.path, n.solver) == ("socp", "SCS")
     assert (s.path, s.solver) == ("qp", "DAQP")
     np.testing.assert_allclose(n.u, a.u, atol=1e-2)  # SCS's first-order accuracy

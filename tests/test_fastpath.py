@@ -17,7 +17,7 @@ from conftest import make_controller
 from contractive_mpc.algorithms.base import PassBounds
 from contractive_mpc.fastpath import conesolve
 from contractive_mpc.fastpath.fastpass import FastPass
-from contractive_mpc.fastpath.passdata import PassFunction
+from contractive_mpc.fastpath.passdata import PassData, PassFunction
 from contractive_mpc.simulation import simulate
 
 STEPS = 40  # closed-loop steps per maneuver whose passes are recorded
@@ -126,6 +126,48 @@ def test_pass_data_equal_the_cvxpy_problem(recorded):
             assert values.J_delta == pytest.approx(float(ctrl.J_delta.value), rel=1e-10)
             checked += 1
     assert checked >= 2 * STEPS // EVERY  # at least a pass per step, both readings of (16)
+
+
+def test_the_box_qps_free_minimizer_settles_a_pass_only_where_it_is_daqps_answer(recorded):
+    """y_free = -H^{-1} f (the pass function's Cholesky solve) is DAQP's solution of the box QP wherever it lies in
+    the box; with the box narrowed so that it does not, the pass is DAQP's, and its bounds are active."""
+    import daqp
+
+    name, runs = recorded
+    ctrl, passes = runs[0]
+    fp = fast_pass(ctrl)
+    inside = 0
+    for x, u, d, x_ref, u_ref, _ in passes[::EVERY]:
+        data = pass_data(fp, ctrl, x, u, d, x_ref, u_ref)
+        n = data.f.size
+        y, _, exitflag, info = daqp.solve(data.H, data.f, np.zeros((0, n)), data.upper, data.lower,
+                                          np.zeros(n, dtype=np.int32), primal_tol=1e-9)
+        assert exitflag == 1
+        in_box = bool(np.all(data.y_free >= data.lower) and np.all(data.y_free <= data.upper))
+        assert (data.free_margin >= 0.0) == in_box, name
+        if in_box:
+            inside += 1
+            np.testing.assert_allclose(data.y_free, y, rtol=1e-9, atol=1e-9 * (1 + np.abs(y).max()))
+            assert not np.any(info["lam"])  # DAQP finds no bound active either
+            sol = fp.solve(data, 1e30, 1e30)
+            assert sol.solver == "CHOLESKY" and sol.iterations == 0 and not np.any(sol.mu)
+        # The same pass with the box shrunk to half the free minimizer's moves (its margin recomputed as the pass
+        # function does): the free minimizer lies outside, and DAQP settles the pass, at the box.
+        flat = data.flat.copy()
+        (lo, k, _), (up, _, _) = data._layout["lower"], data._layout["upper"]
+        big = np.abs(data.y_free) > 1e-6
+        flat[lo:lo + k] = np.where(big, np.minimum(0.0, 0.5 * data.y_free), data.lower)
+        flat[up:up + k] = np.where(big, np.maximum(0.0, 0.5 * data.y_free), data.upper)
+        y_free = flat[data._layout["y_free"][0]:][:k]
+        flat[data._layout["free_margin"][0]] = min(np.min(y_free - flat[lo:lo + k]), np.min(flat[up:up + k] - y_free))
+        narrowed = PassData(data.lin, flat, data._layout)
+        assert narrowed.free_margin < 0.0
+        sol = fp.solve(narrowed, 1e30, 1e30)
+        y, _, _, info = daqp.solve(narrowed.H, narrowed.f, np.zeros((0, n)), narrowed.upper, narrowed.lower,
+                                   np.zeros(n, dtype=np.int32), primal_tol=1e-9)
+        assert sol.solver == "DAQP" and np.any(sol.mu)
+        np.testing.assert_array_equal(sol.du.ravel(), y)
+    assert inside > 0, name  # the shortcut was exercised
 
 
 def test_compiled_pass_function_is_the_vm_bit_for_bit(model, climb):

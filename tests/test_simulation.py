@@ -459,4 +459,5 @@ def test_a_named_solver_shows_in_the_summary():
     named = cm.simulation.simulate(cm.ContractiveNMPC(model, sc.Q, sc.R, solver="SCS"), sc, n_steps=10).summary()
     default = cm.simulation.simulate(cm.ContractiveNMPC(model, sc.Q, sc.R), sc, n_steps=10).summary()
     assert named["solved_by[SCS]"] == 10 and named["qp_share"] == 0
-    assert default["solved_by[DAQP]"] == 10 and "solved_by[SCS]" not in default
+    # the default takes the fast route, where the QP's minimizer without its box settles these steps (fastpath)
+    assert default["solved_by[CHOLESKY]"] == 10 and "solved_by[SCS]" not in default

@@ -733,7 +733,7 @@ class ConvexController:
         route.pending = (data, sol, bounds, x_ref, u_ref)
         self._solved = True
         self._last_path = "qp" if sol.path == "qp" else "socp"
-        solver = "DAQP" if sol.path == "qp" else "DAQP-SQP"
+        solver = sol.solver if sol.path == "qp" else "DAQP-SQP"
         if sol.du is None:
             return PassOutcome(False, sol.status, lin, bounds, sol.path, solver)
         x = sol.x if sol.x is not None else lin.x + (data.S @ sol.du.ravel()).reshape(lin.x.shape)

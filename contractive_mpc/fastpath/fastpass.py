@@ -5,8 +5,10 @@ A pass of problems (14), (17) and (22) around one linearization, on the condense
 
 1. one call of the compiled pass function on the pass's linearization (the QP over the input
    moves, the tube of (20), ``J0``, ``J0^Delta``; :mod:`.passdata`);
-2. DAQP on the box QP ``min 1/2 y'Hy + f'y, lower <= y <= upper`` (the problem without its
-   cones: the QP-first screening of ``backends/screening.py``, exact by the same argument);
+2. the box QP ``min 1/2 y'Hy + f'y, lower <= y <= upper`` (the problem without its cones: the
+   QP-first screening of ``backends/screening.py``, exact by the same argument): where the
+   minimizer without the box, ``-H^{-1} f`` (the pass function's Cholesky solve), lies in the
+   box it is the solution (zero multipliers; :data:`FREE_SOLVER`), otherwise DAQP solves it;
 3. numpy checks of (15) and (21) at the QP point in their cone form, to ``SCREEN_RTOL``;
 4. where a cone is violated, the cone program on the condensed inputs
    (:func:`.conesolve.solve`), used when its KKT certificate holds; otherwise the caller's
@@ -30,6 +32,9 @@ from .passdata import PassData, PassFunction
 
 #: DAQP's infinity.
 _BIG = 1e30
+
+#: The solver name of a pass settled by the QP's minimizer without its box (module docstring, step 2).
+FREE_SOLVER = "CHOLESKY"
 
 #: Cone labels a pass can carry, by the problem class: (15) for problems (17) and (22), (21) for (22).
 CONE_LABELS = ("(15)", "(21)")
@@ -68,6 +73,9 @@ class PassSolution:
     x : numpy.ndarray or None, shape (N + 1, nx)
         The prediction of the LTV model (9) under ``du`` (``x^r + S du``), where the box QP's point
         settled the pass (the caller forms it otherwise).
+    solver : str
+        What settled the box QP: ``"DAQP"``, or :data:`FREE_SOLVER` (its minimizer without the
+        box lay inside the box); on the ``"sqp"`` path the cone solve's subproblems are DAQP's.
     """
 
     status: str
@@ -81,6 +89,7 @@ class PassSolution:
     iterations: int = 0
     certificate: dict | None = None
     x: np.ndarray | None = None
+    solver: str = "DAQP"
 
 
 class FastPass:
@@ -204,13 +213,17 @@ class FastPass:
     def _solve(self, data, b15, b21, fallback) -> PassSolution:
         if self._empty_box:  # infeasible as it stands (as DaqpCondensed says)
             return PassSolution("infeasible", None, "qp", float("nan"), float("nan"))
-        y, _, exitflag, info = self._daqp_solve(data.H, data.f, self._no_rows, data.upper, data.lower, self._sense,
-                                                **self.daqp_settings)
-        if exitflag <= 0:
-            return PassSolution("infeasible" if exitflag == -1 else "solver_error", None, "qp", float("nan"),
-                                float("nan"), iterations=int(info["iterations"]))
-        mu = info["lam"]
-        iterations = int(info["iterations"])
+        if data.free_margin >= 0.0:
+            # The minimizer without the box lies in it (the pass function's Cholesky solve): the box QP's KKT
+            # conditions hold there with zero multipliers, so it is the QP's solution, without a QP solver.
+            y, mu, iterations, solver = data.y_free.copy(), np.zeros(self.horizon * self.nu), 0, FREE_SOLVER
+        else:
+            y, _, exitflag, info = self._daqp_solve(data.H, data.f, self._no_rows, data.upper, data.lower,
+                                                    self._sense, **self.daqp_settings)
+            if exitflag <= 0:
+                return PassSolution("infeasible" if exitflag == -1 else "solver_error", None, "qp", float("nan"),
+                                    float("nan"), iterations=int(info["iterations"]))
+            mu, iterations, solver = info["lam"], int(info["iterations"]), "DAQP"
         # J and J^Delta at the QP point, one compiled call (the cone function also forms the Lagrangian's
         # Hessian, which only the cone solve needs).
         J, J_delta, x = self.values(data.flat, y, data.lin.x)
@@ -220,7 +233,7 @@ class FastPass:
         ok15 = not has15 or math.sqrt(J) <= math.sqrt(b15) * rtol
         if ok15 and (not has21 or math.sqrt(J_delta) <= math.sqrt(b21) * rtol):
             return PassSolution("optimal", y.reshape(self.horizon, self.nu), "qp", J,
-                                J_delta if has21 else float("nan"), mu=mu, iterations=iterations, x=x)
+                                J_delta if has21 else float("nan"), mu=mu, iterations=iterations, x=x, solver=solver)
         cone = self.cone_data(data)
         # Only the cones the class has: a missing one gets a bound no point reaches.
         b15, b21 = (b15 if has15 else _BIG), (b21 if has21 else _BIG)
@@ -240,4 +253,4 @@ class FastPass:
         return fallback(data)
 
 
-__all__ = ["CONE_FUNCTION_MAX_HORIZON", "CONE_LABELS", "FastPass", "PassSolution"]
+__all__ = ["CONE_FUNCTION_MAX_HORIZON", "CONE_LABELS", "FREE_SOLVER", "FastPass", "PassSolution"]

@@ -33,7 +33,11 @@ of (19) and the blocks of the remainder bound of (20). Outputs, with ``y`` the i
   ``y = 0``), and its box ``U - u``;
 * the tube half-widths ``w_i`` of (20) along the rollout (the recursion of
   :meth:`RemainderBound.tube_widths`), their weights ``c_i = |L_Q w_i|``, ``c_N = |L_P w_N|``,
-  and ``J0^Delta``, the worst-case cost (21) at ``y = 0``.
+  and ``J0^Delta``, the worst-case cost (21) at ``y = 0``;
+* the minimizer of the QP without its box, ``y_free = -H^{-1} f`` (the Cholesky factor of
+  ``H``, :func:`cholesky_solve_function`), and ``min(y_free - lower, upper - y_free)``: where
+  ``y_free`` lies in the box it is the box QP's solution (its KKT conditions hold with zero
+  multipliers), and the pass needs no QP solver (:mod:`.fastpass`).
 
 The cone constraints on the condensed inputs are then (15) ``|M y + m|^2 <= bound`` and
 (21) ``sum_i (|r_i| + c_i)^2 + |r_u|^2 <= bound`` with ``r_i`` the stage blocks of ``r``
@@ -56,7 +60,7 @@ from .compiled import CompiledFunction, structural_nonzeros
 class PassData:
     """The outputs of one evaluation: one new vector, and its parts as views (see the module docstring).
 
-    Only ``lin``, ``flat``, ``J0`` and ``J0_delta`` are stored; each array below is a view of
+    Only ``lin``, ``flat`` and the three floats are stored; each array below is a view of
     ``flat`` made when it is read (a pass on the box QP reads four of the nine).
 
     Attributes
@@ -80,17 +84,22 @@ class PassData:
         ``|L_Q w_i|`` (i < N), ``|L_P w_N|``.
     J0, J0_delta : float
         Cost (12) and worst-case cost (21) at ``y = 0``.
+    y_free : numpy.ndarray, shape (N nu,)
+        The minimizer of the QP without its box, ``-H^{-1} f`` (Cholesky).
+    free_margin : float
+        ``min(y_free - lower, upper - y_free)``: >= 0 where ``y_free`` lies in the box (then it
+        solves the box QP), NaN where ``H`` is not positive definite.
     flat : numpy.ndarray
         Every output in one vector, in the order of :func:`output_shapes`: the argument of the
         cone function (:mod:`.conefunction`).
     """
 
-    __slots__ = ("lin", "flat", "J0", "J0_delta", "_layout")
+    __slots__ = ("lin", "flat", "J0", "J0_delta", "free_margin", "_layout")
 
     def __init__(self, lin: Linearization, flat: np.ndarray, layout: dict[str, tuple[int, int, tuple | None]]):
         self.lin, self.flat, self._layout = lin, flat, layout
-        self.J0 = float(flat[layout["J0"][0]])
-        self.J0_delta = float(flat[layout["J0_delta"][0]])
+        self.J0, self.J0_delta, self.free_margin = flat[[layout["J0"][0], layout["J0_delta"][0],
+                                                          layout["free_margin"][0]]].tolist()
 
     def _part(self, name: str) -> np.ndarray:
         start, size, shape = self._layout[name]
@@ -106,6 +115,7 @@ class PassData:
     upper = property(lambda self: self._part("upper"), doc="Upper bound of the box on ``y``.")
     width = property(lambda self: self._part("width"), doc="Tube half-widths of (20).")
     weights = property(lambda self: self._part("weights"), doc="``|L_Q w_i|``, ``|L_P w_N|``.")
+    y_free = property(lambda self: self._part("y_free"), doc="The minimizer of the QP without its box, ``-H^{-1} f``.")
 
 
 def remainder_blocks(M: np.ndarray, nx: int, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -188,7 +198,8 @@ def output_shapes(N: int, nx: int, nu: int, nd: int) -> dict[str, tuple[int, ...
     n, rows = N * nu, N * nx + N * nu + nx
     return {"S": ((N + 1) * nx, n),
             "M": (rows, n), "m": (rows,), "H": (n, n), "f": (n,), "lower": (n,), "upper": (n,),
-            "width": (N + 1, nx), "weights": (N + 1,), "J0": (1,), "J0_delta": (1,)}
+            "width": (N + 1, nx), "weights": (N + 1,), "J0": (1,), "J0_delta": (1,), "y_free": (n,),
+            "free_margin": (1,)}
 
 
 def split_vector(vector: ca.MX, shapes: dict[str, tuple[int, ...]]) -> dict[str, ca.MX]:
@@ -256,6 +267,37 @@ def tube_widths(A_i: list, Bd_i: list, D: ca.MX, wind: ca.MX, Mxx_t: ca.MX, Mxd_
     return w
 
 
+def cholesky_solve_function(n: int) -> ca.Function:
+    """``(H, f) -> y = -H^{-1} f`` by the Cholesky factor of a positive definite ``H``, as scalar expressions.
+
+    The minimizer of ``1/2 y'Hy + f'y`` without constraints: ``H = L L'`` column by column, then
+    ``L z = -f`` and ``L' y = z``. A ``H`` that is not positive definite gives NaN (the square root
+    of a non-positive pivot), which the caller reads as "no answer here".
+
+    Parameters
+    ----------
+    n : int
+        Size of ``H``.
+
+    Returns
+    -------
+    casadi.Function
+    """
+    H, f = ca.SX.sym("H", n, n), ca.SX.sym("f", n)
+    L = [[ca.SX(0)] * n for _ in range(n)]
+    for j in range(n):
+        L[j][j] = ca.sqrt(H[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0)))
+        for i in range(j + 1, n):
+            L[i][j] = (H[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+    z = []
+    for i in range(n):
+        z.append((-f[i] - sum((L[i][k] * z[k] for k in range(i)), ca.SX(0))) / L[i][i])
+    y = [ca.SX(0)] * n
+    for i in reversed(range(n)):
+        y[i] = (z[i] - sum((L[k][i] * y[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
+    return ca.Function("cholesky_solve", [H, f], [ca.vertcat(*y)])
+
+
 def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     """The CasADi function of one pass (module docstring) at horizon ``N``.
 
@@ -316,8 +358,13 @@ def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     J0_delta = (sum((ca.norm_2(stage_m[i]) + cw[i]) ** 2 for i in range(N)) + ca.sumsqr(input_m)
                 + (ca.norm_2(term_m) + cw[N]) ** 2)
 
+    # The minimizer of the QP without its box, and how far inside the box it lies (< 0: outside; NaN: H not
+    # positive definite): where it is inside, it solves the box QP (FastPass.solve).
+    y_free = cholesky_solve_function(n)(H, f)
+    free_margin = ca.mmin(ca.vertcat(y_free - lower, upper - y_free))
+
     outputs = [ca.vertcat(*S).T, M.T, m, H, f, lower, upper,
-               ca.horzcat(*w), ca.vertcat(*cw), J0, J0_delta]
+               ca.horzcat(*w), ca.vertcat(*cw), J0, J0_delta, y_free, free_margin]
     return ca.Function(f"pass_N{N}", [p, c], [ca.densify(ca.vertcat(*[ca.vec(v) for v in outputs]))],
                        ["p", "c"], ["out"])
 
