@@ -645,7 +645,8 @@ class ConvexController:
         if self._envelope is not None:
             lower, upper = self._envelope
             # A dozen numbers: a comparison of Python floats costs a fifth of numpy's three calls.
-            outside = [i for i, (v, lo, hi) in enumerate(zip(checked[0].tolist(), lower, upper)) if v < lo or v > hi]
+            outside = [i for i, (v, lo, hi) in enumerate(zip(checked[0].tolist(), lower, upper, strict=True))
+                       if v < lo or v > hi]
             if outside:  # solvable, but the linearization and the tube's remainder bound are not for it
                 names = [self.model.model.state_names[i] for i in outside]
                 warnings.warn(f"x: the state is outside the model's flight envelope in {', '.join(names)}; the "
