@@ -98,8 +98,9 @@ class PassData:
 
     def __init__(self, lin: Linearization, flat: np.ndarray, layout: dict[str, tuple[int, int, tuple | None]]):
         self.lin, self.flat, self._layout = lin, flat, layout
-        self.J0, self.J0_delta, self.free_margin = flat[[layout["J0"][0], layout["J0_delta"][0],
-                                                          layout["free_margin"][0]]].tolist()
+        self.J0 = flat.item(layout["J0"][0])
+        self.J0_delta = flat.item(layout["J0_delta"][0])
+        self.free_margin = flat.item(layout["free_margin"][0])
 
     def _part(self, name: str) -> np.ndarray:
         start, size, shape = self._layout[name]
