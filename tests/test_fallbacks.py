@@ -58,14 +58,28 @@ def test_the_direct_backend_falls_back_when_the_solver_raises(setting, monkeypat
     assert_falls_back_at(simulate(ctrl, sc, n_steps=STEPS), FAIL_AT)
 
 
-def test_the_fast_route_falls_back_when_the_solver_raises(setting, monkeypatch):
-    import daqp
-
+def test_the_fast_route_falls_back_when_its_solve_raises(setting, monkeypatch):
+    """The fast route's compiled value function (called once per pass, whichever way the box QP was settled)."""
     model, sc = setting
     ctrl = PlainNMPC(model, sc.Q, sc.R)
-    monkeypatch.setattr(daqp, "solve", Failing(daqp.solve, FAIL_AT, RuntimeError("solver crashed")))
+    fast = ctrl.fast_route().fast
+    monkeypatch.setattr(fast, "values", Failing(fast.values, FAIL_AT, RuntimeError("compiled call crashed")))
     assert_falls_back_at(simulate(ctrl, sc, n_steps=STEPS), FAIL_AT)
+
+
+def test_the_fast_route_falls_back_when_daqp_raises(setting, monkeypatch):
+    """With a box narrow enough that the QP's minimizer without it lies outside at every step, DAQP settles each
+    pass, and a DAQP that raises costs that step only."""
+    import daqp
+
+    _, sc = setting
+    narrow = DiscreteModel(Quadcopter(input_range=(0.999, 1.001)))  # rotors within 0.1 % of hover
+    ctrl = PlainNMPC(narrow, sc.Q, sc.R)
+    monkeypatch.setattr(daqp, "solve", Failing(daqp.solve, FAIL_AT, RuntimeError("solver crashed")))
+    result = simulate(ctrl, sc, n_steps=STEPS)
+    assert_falls_back_at(result, FAIL_AT)
     assert ctrl.fast_route() is not None
+    assert set(result.solved_by[[k for k in range(STEPS) if k not in FAIL_AT]]) == {"DAQP"}
 
 
 def test_the_cvxpy_backend_falls_back_when_the_solver_raises(setting):

@@ -326,7 +326,41 @@ def test_compiled_cone_functions_equal_the_numpy_forms(recorded):
         fp.evaluate.bind(data.flat)
         by_c = conesolve.compiled_evaluator(fp.evaluate, b15, b21)(y, lam15, lam21, mu)
         by_numpy = conesolve.numpy_evaluator(cone, b15, b21)(y, lam15, lam21, mu)
-        for got, want in zip(by_c, by_numpy, strict=True):
+        assert by_numpy[-1] is None  # the numpy form leaves every subproblem to DAQP
+        for got, want in zip(by_c[:-1], by_numpy[:-1], strict=True):
             assert _close(got, want, 1e-10), name
         checked += 1
     assert checked >= STEPS // EVERY
+
+
+def test_the_cone_functions_closed_form_step_is_daqps_solution_of_the_subproblem(recorded):
+    """Where the compiled cone function offers the subproblem's solution with one row alone active, DAQP's solution of
+    that subproblem is the same point with the same multipliers, and no bound of the box is active in it."""
+    import daqp
+
+    name, runs = recorded
+    ctrl, passes = runs[0]
+    fp = fast_pass(ctrl)
+    rng = np.random.default_rng(5)
+    offered = declined = 0
+    for x, u, d, x_ref, u_ref, _ in passes[::EVERY]:
+        data = pass_data(fp, ctrl, x, u, d, x_ref, u_ref)
+        fp.evaluate.bind(data.flat)
+        for shrink15, shrink21 in ((1.1, 0.9), (0.95, 5.0), (0.97, 0.97)):
+            y = data.y_free + 0.1 * rng.standard_normal(data.f.size)
+            J, J_delta = conesolve.cone_values(fp.cone_data(data), y)
+            b15, b21 = shrink15 * J, shrink21 * J_delta
+            _, _, _, W, q, A, upper, lower, candidate = fp.evaluate(y, 0.2, 1.3, None, b15, b21)
+            n = q.size
+            p, _, exitflag, info = daqp.solve(W, q, A, upper, lower, np.zeros(n + 2, dtype=np.int32), primal_tol=1e-9)
+            if candidate is None:
+                declined += 1
+                continue
+            offered += 1
+            assert exitflag == 1, name
+            step, lam15, lam21 = candidate
+            scale = 1 + np.abs(p).max()
+            np.testing.assert_allclose(step, p, rtol=0, atol=1e-8 * scale)
+            np.testing.assert_allclose([lam15, lam21], info["lam"][n:], rtol=1e-6, atol=1e-9)
+            assert not np.any(info["lam"][:n])
+    assert offered > 0 and declined > 0, (name, offered, declined)  # both routes exercised

@@ -20,7 +20,7 @@ import numpy as np
 
 from .compiled import CompiledFunction
 from .conesolve import _BIG, BOX_TOL, KKT_TOL
-from .passdata import output_shapes, split_vector
+from .passdata import cholesky_solve_function, output_shapes, split_vector
 
 
 def _data_symbol(N: int, nx: int, nu: int, nd: int) -> tuple[ca.MX, dict[str, ca.MX]]:
@@ -94,9 +94,22 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     sign = ca.fmax(ca.fmax(-lam15, -lam21), 0)
     subproblem = [ca.vec(W), grad_J, grad_J, grad_delta, upper - y, b15 - J, b21 - J_delta, lower - y,
                   ca.DM([-_BIG, -_BIG])]
+    # The subproblem's solution where one of its two rows is active and nothing else: from W p + q + l a = 0,
+    # a'p = beta, p = -W^{-1}(q + l a) and l = -(beta + a'W^{-1}q) / (a'W^{-1}a). It is the solution where it
+    # keeps the box and the other row and l >= 0 (the subproblem's KKT conditions): its margin, the least of
+    # these, is >= 0 (NaN where W is not positive definite); the caller uses DAQP otherwise (conesolve.solve).
+    inv = -cholesky_solve_function(n, 3)(W, ca.horzcat(grad_J, grad_J, grad_delta))  # W^{-1} (q, a15, a21)
+    Wq = inv[:, 0]
+    candidates = []
+    for a_on, w_on, beta_on, a_off, beta_off in ((grad_J, inv[:, 1], b15 - J, grad_delta, b21 - J_delta),
+                                                 (grad_delta, inv[:, 2], b21 - J_delta, grad_J, b15 - J)):
+        lam = -(beta_on + ca.dot(a_on, Wq)) / ca.dot(a_on, w_on)
+        step = -Wq - lam * w_on
+        margin = ca.mmin(ca.vertcat(lam, step - (lower - y), (upper - y) - step, beta_off - ca.dot(a_off, step)))
+        candidates += [step, lam, margin + 0 * (lam + ca.sum1(step))]  # + 0 * ...: NaN where they are
     # Not finite where any of these is: C's fmax and the maxima above pass over a NaN, this sum does not.
     total = ca.sum1(ca.fabs(ca.vec(W))) + ca.sum1(ca.fabs(grad_delta)) + ca.fabs(J_delta) + ca.fabs(dual)
-    out = ca.vertcat(J, J_delta, primal, dual, comp, sign, total, *subproblem)
+    out = ca.vertcat(J, J_delta, primal, dual, comp, sign, total, *subproblem, *candidates)
     return ca.Function(f"cone_N{N}", [data, z], [ca.densify(out)], ["data", "z"], ["out"])
 
 
@@ -226,9 +239,11 @@ class ConeFunction:
 
     def __call__(self, y: np.ndarray, lam15: float = 0.0, lam21: float = 0.0, mu: np.ndarray | None = None,
                  b15: float = _BIG, b21: float = _BIG):
-        """``(J, J_delta, residuals, W, q, A, upper, lower)`` at ``(y, l15, l21, mu)``.
+        """``(J, J_delta, residuals, W, q, A, upper, lower, candidate)`` at ``(y, l15, l21, mu)``.
 
-        As :func:`.conesolve.numpy_evaluator` returns them.
+        As :func:`.conesolve.numpy_evaluator` returns them; ``candidate`` is the subproblem's
+        solution ``(p, l15, l21)`` where one of its rows alone is active there (its KKT conditions
+        checked in the compiled function, :func:`build_cone_function`), else None.
 
         The arrays are views, valid until the next call; ``mu`` 0 when omitted. Where the sum of
         :func:`build_cone_function` is not finite, the residuals are inf and ``W`` None (the
@@ -237,15 +252,19 @@ class ConeFunction:
         b, new = self.compiled.buffer()
         n = self.n
         if new:
-            b.arrays["z"], b.arrays["out"] = np.zeros(2 * n + 4), np.empty(7 + n * n + 3 * n + 2 * (n + 2))
+            # the values and residuals, W, q, A, upper, lower, and the two closed-form candidates
+            b.arrays["z"], b.arrays["out"] = np.zeros(2 * n + 4), np.empty(7 + n * n + 3 * n + 4 * (n + 2))
             b.arrays["data"] = np.empty(self._data.size)
             b.buf.set_arg(0, memoryview(b.arrays["data"]))
             b.buf.set_arg(1, memoryview(b.arrays["z"]))
             b.buf.set_res(0, memoryview(b.arrays["out"]))
             out = b.arrays["out"]
             o = 7 + n * n
+            c = o + 5 * n + 4  # the candidates: (step, l, margin) with (15) active, then with (21) active
             b.arrays["views"] = (out[7:o].reshape(n, n), out[o:o + n], out[o + n:o + 3 * n].reshape(2, n),
-                                 out[o + 3 * n:o + 4 * n + 2], out[o + 4 * n + 2:])
+                                 out[o + 3 * n:o + 4 * n + 2], out[o + 4 * n + 2:c], out[c:c + n],
+                                 out[c + n + 2:c + 2 * n + 2])
+            b.arrays["at"] = (c + n, c + n + 1, c + 2 * n + 2, c + 2 * n + 3)
         if b.arrays.get("binding") != self._binding:  # copied in once per bind (a pointer costs more to set)
             b.arrays["data"][...] = self._data
             b.arrays["binding"] = self._binding
@@ -258,11 +277,19 @@ class ConeFunction:
             z[n + 2:2 * n + 2] = mu
         z[2 * n + 2], z[2 * n + 3] = b15, b21
         b.run()
-        J, J_delta, primal, dual, comp, sign, total = b.arrays["out"][:7].tolist()
-        W, q, A, upper, lower = b.arrays["views"]
+        out = b.arrays["out"]
+        J, J_delta, primal, dual, comp, sign, total = out[:7].tolist()
+        W, q, A, upper, lower, step15, step21 = b.arrays["views"]
+        at_l15, at_m15, at_l21, at_m21 = b.arrays["at"]
+        if out.item(at_m21) >= 0.0:  # the subproblem's solution with (21) its one active row (build_cone_function)
+            candidate = (step21.copy(), 0.0, out.item(at_l21))
+        elif out.item(at_m15) >= 0.0:
+            candidate = (step15.copy(), out.item(at_l15), 0.0)
+        else:
+            candidate = None
         if not math.isfinite(total):
-            return J, J_delta, (math.inf,) * 4, None, q, A, upper, lower
-        return J, J_delta, (primal, dual, comp, sign), W, q, A, upper, lower
+            return J, J_delta, (math.inf,) * 4, None, q, A, upper, lower, None
+        return J, J_delta, (primal, dual, comp, sign), W, q, A, upper, lower, candidate
 
 
 __all__ = ["ConeFunction", "ValueFunction", "build_cone_function", "build_value_function"]

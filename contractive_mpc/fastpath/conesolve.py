@@ -31,6 +31,10 @@ the multipliers, the step ``p`` solves the QP
 the next ``l15, l21``. Both constraints are convex, so their linearizations contain the
 feasible set; near the solution the iteration is Newton's method on the KKT conditions and
 converges quadratically. It stops at the first iterate that the certificate below accepts.
+Where the subproblem's solution has one row active and the box inactive (the usual case: (21)
+binds, the rotors stay inside U), the compiled cone function gives it in closed form and
+checks its KKT conditions (:func:`~.conefunction.build_cone_function`): that point is then
+what DAQP would return, and DAQP is not called; any other subproblem is DAQP's.
 
 Exact by certificate
 --------------------
@@ -329,11 +333,13 @@ def numpy_evaluator(data: ConeData, b15: float, b21: float):
     """``evaluate(y, l15, l21, mu)``: the values, the certificate and the next subproblem at an iterate, in numpy.
 
     The reference form of the compiled :class:`~.conefunction.ConeFunction`. It returns
-    ``(J, J^Delta, residuals, W, q, A, upper, lower)``: the residuals of :data:`RESIDUALS` in
-    that order; the subproblem of :func:`solve` in DAQP's form, ``min q'p + 1/2 p'Wp`` with
-    ``lower <= (p, A p) <= upper``: ``W`` the Lagrangian's Hessian (None where it is not
-    finite), ``q = grad J``, ``A`` the rows ``grad J``, ``grad J^Delta``, the box ``U - y`` and
-    the rows' right-hand sides ``b15 - J``, ``b21 - J^Delta`` (no lower side).
+    ``(J, J^Delta, residuals, W, q, A, upper, lower, candidate)``: the residuals of
+    :data:`RESIDUALS` in that order; the subproblem of :func:`solve` in DAQP's form,
+    ``min q'p + 1/2 p'Wp`` with ``lower <= (p, A p) <= upper``: ``W`` the Lagrangian's Hessian
+    (None where it is not finite), ``q = grad J``, ``A`` the rows ``grad J``, ``grad J^Delta``,
+    the box ``U - y`` and the rows' right-hand sides ``b15 - J``, ``b21 - J^Delta`` (no lower
+    side); ``candidate`` None here (the compiled form gives the subproblem's solution where one
+    row alone is active, ``(p, l15, l21)``, and :func:`solve` then skips DAQP).
 
     Parameters
     ----------
@@ -357,7 +363,7 @@ def numpy_evaluator(data: ConeData, b15: float, b21: float):
         upper = np.concatenate([data.upper - y, [b15 - v.J, b21 - v.J_delta]])
         lower = np.concatenate([data.lower - y, [-_BIG, -_BIG]])
         A = np.stack([v.grad_J, v.grad_delta]).reshape(2, n)
-        return (v.J, v.J_delta, residuals, W if np.all(np.isfinite(W)) else None, v.grad_J, A, upper, lower)
+        return (v.J, v.J_delta, residuals, W if np.all(np.isfinite(W)) else None, v.grad_J, A, upper, lower, None)
 
     return evaluate
 
@@ -396,7 +402,7 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, evaluate=No
     y0 : numpy.ndarray
         Start (the screening's QP point, or 0).
     evaluate : callable, optional
-        ``evaluate(y, l15, l21, mu) -> (J, J^Delta, residuals, W, q, A, upper, lower)`` on
+        ``evaluate(y, l15, l21, mu) -> (J, J^Delta, residuals, W, q, A, upper, lower, candidate)`` on
         ``data`` (:func:`numpy_evaluator`, the default, says what each is):
         :func:`compiled_evaluator` of the compiled function bound to the pass, or the numpy form.
     max_iterations : int, optional
@@ -427,7 +433,7 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, evaluate=No
     residuals = (np.inf,) * len(RESIDUALS)
     certified, iterations = False, 0
     while True:
-        J, J_delta, checked, W, q, A, upper, lower = evaluate(y, lam15, lam21, mu)
+        J, J_delta, checked, W, q, A, upper, lower, candidate = evaluate(y, lam15, lam21, mu)
         if iterations:  # y0 violates a cone: only the iterates can be certified
             residuals = checked
             if max(residuals) <= KKT_TOL:
@@ -435,12 +441,16 @@ def solve(data: ConeData, b15: float, b21: float, y0: np.ndarray, *, evaluate=No
                 break
         if iterations >= max_iterations or W is None:
             break
-        p, _, exitflag, info = daqp.solve(W, q, A, upper, lower, sense, **settings)
         iterations += 1
-        if exitflag <= 0:
-            break
-        lam = info["lam"]
-        mu, lam15, lam21 = lam[:n].copy(), max(float(lam[n]), 0.0), max(float(lam[n + 1]), 0.0)
+        if candidate is not None:  # the subproblem's solution, checked where it was formed: DAQP would return it
+            p, lam15, lam21 = candidate
+            mu = np.zeros(n)
+        else:
+            p, _, exitflag, info = daqp.solve(W, q, A, upper, lower, sense, **settings)
+            if exitflag <= 0:
+                break
+            lam = info["lam"]
+            mu, lam15, lam21 = lam[:n].copy(), max(float(lam[n]), 0.0), max(float(lam[n + 1]), 0.0)
         y = y + p
     return ConeSolution(y=y, value=J, J_delta=J_delta, lam15=lam15, lam21=lam21, mu=mu, iterations=iterations,
                         certified=certified, residuals=dict(zip(RESIDUALS, residuals, strict=True)))

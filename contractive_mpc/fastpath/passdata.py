@@ -268,35 +268,42 @@ def tube_widths(A_i: list, Bd_i: list, D: ca.MX, wind: ca.MX, Mxx_t: ca.MX, Mxd_
     return w
 
 
-def cholesky_solve_function(n: int) -> ca.Function:
-    """``(H, f) -> y = -H^{-1} f`` by the Cholesky factor of a positive definite ``H``, as scalar expressions.
+def cholesky_solve_function(n: int, k: int = 1) -> ca.Function:
+    """``(H, F) -> Y = -H^{-1} F`` by the Cholesky factor of a positive definite ``H``, as scalar expressions.
 
-    The minimizer of ``1/2 y'Hy + f'y`` without constraints: ``H = L L'`` column by column, then
-    ``L z = -f`` and ``L' y = z``. A ``H`` that is not positive definite gives NaN (the square root
-    of a non-positive pivot), which the caller reads as "no answer here".
+    With ``F = f`` one column, the minimizer of ``1/2 y'Hy + f'y`` without constraints:
+    ``H = L L'`` column by column, then ``L Z = -F`` and ``L' Y = Z``. A ``H`` that is not positive
+    definite gives NaN (the square root of a non-positive pivot), which the caller reads as "no
+    answer here".
 
     Parameters
     ----------
     n : int
         Size of ``H``.
+    k : int, optional
+        Columns of ``F``.
 
     Returns
     -------
     casadi.Function
     """
-    H, f = ca.SX.sym("H", n, n), ca.SX.sym("f", n)
-    L = [[ca.SX(0)] * n for _ in range(n)]
+    H, F = ca.SX.sym("H", n, n), ca.SX.sym("F", n, k)
+    zero = ca.SX(0)
+    L = [[zero] * n for _ in range(n)]
     for j in range(n):
-        L[j][j] = ca.sqrt(H[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0)))
+        L[j][j] = ca.sqrt(H[j, j] - sum((L[j][i] ** 2 for i in range(j)), zero))
         for i in range(j + 1, n):
-            L[i][j] = (H[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
-    z = []
-    for i in range(n):
-        z.append((-f[i] - sum((L[i][k] * z[k] for k in range(i)), ca.SX(0))) / L[i][i])
-    y = [ca.SX(0)] * n
-    for i in reversed(range(n)):
-        y[i] = (z[i] - sum((L[k][i] * y[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
-    return ca.Function("cholesky_solve", [H, f], [ca.vertcat(*y)])
+            L[i][j] = (H[i, j] - sum((L[i][t] * L[j][t] for t in range(j)), zero)) / L[j][j]
+    columns = []
+    for col in range(k):
+        z = []
+        for i in range(n):
+            z.append((-F[i, col] - sum((L[i][t] * z[t] for t in range(i)), zero)) / L[i][i])
+        y = [zero] * n
+        for i in reversed(range(n)):
+            y[i] = (z[i] - sum((L[t][i] * y[t] for t in range(i + 1, n)), zero)) / L[i][i]
+        columns.append(ca.vertcat(*y))
+    return ca.Function("cholesky_solve", [H, F], [ca.horzcat(*columns)])
 
 
 def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
@@ -362,7 +369,8 @@ def build_pass_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     # The minimizer of the QP without its box, and how far inside the box it lies (< 0: outside; NaN: H not
     # positive definite): where it is inside, it solves the box QP (FastPass.solve).
     y_free = cholesky_solve_function(n)(H, f)
-    free_margin = ca.mmin(ca.vertcat(y_free - lower, upper - y_free))
+    # + 0 * sum: NaN where an entry is (the minimum, C's fmin, passes over a NaN)
+    free_margin = ca.mmin(ca.vertcat(y_free - lower, upper - y_free)) + 0 * ca.sum1(y_free)
 
     outputs = [ca.vertcat(*S).T, M.T, m, H, f, lower, upper,
                ca.horzcat(*w), ca.vertcat(*cw), J0, J0_delta, y_free, free_margin]
