@@ -45,7 +45,7 @@ def parts():
         ("  fast route: pass data (terminal weight, pass function)", fast.FastRoute, "data"),
         ("    pass function call", passdata.PassFunction, "__call__"),
         ("pass: solve_pass", base.ConvexController, "solve_pass"),
-        ("  fast pass: DAQP on the box QP, cone checks, cone solve", fastpass.FastPass, "solve"),
+        ("  fast pass: the box QP, cone checks, cone solve", fastpass.FastPass, "solve"),
         ("    cone solve on the condensed inputs (sequential QP)", conesolve, "solve"),
         ("      cone function call (per iterate)", conefunction.ConeFunction, "__call__"),
         ("  cvxpy path: screened solve (QP, checks, Clarabel)", screening.Screened, "solve"),

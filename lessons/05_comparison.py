@@ -212,18 +212,18 @@ display(figures.sec53_cost_figure(sec53))
 #
 # | controller | N | RMS error | CPU ms per step, mean | median | p90 | mean, ratio to iterated N = 3 | rollouts / stage Jacobians | passes by route (qp, sqp, socp) |
 # |---|---:|---:|---:|---:|---:|---:|---:|---|
-# | plain NMPC (14) | 3 | 1.054 m | 0.35 | 0.33 | 0.47 | 0.38 | 1 / 3 | 1, 0, 0 |
-# | plain NMPC (14) | 5 | 0.800 m | 0.44 | 0.42 | 0.55 | 0.48 | 1 / 5 | 1, 0, 0 |
-# | plain NMPC (14) | 10 | 0.384 m | 0.82 | 0.80 | 0.96 | 0.89 | 1 / 10 | 1, 0, 0 |
-# | plain NMPC (14) | 15 | 0.173 m | 1.31 | 1.29 | 1.52 | 1.42 | 1 / 15 | 1, 0, 0 |
-# | plain NMPC (14) | 20 | 0.204 m | 1.72 | 1.58 | 1.94 | 1.85 | 1 / 20 | 1, 0, 0 |
-# | iterated robust NMPC, 1 pass | 3 | 1.054 m | 0.46 | 0.45 | 0.62 | 0.50 | 1 / 3 | 1, 0, 0 |
-# | iterated robust NMPC, 2 passes | 3 | 0.240 m | 0.64 | 0.61 | 0.82 | 0.69 | 2 / 6 | 2, 0, 0 |
-# | iterated robust NMPC, 3 passes (Algorithm 2) | 3 | 0.236 m | 0.93 | 0.91 | 1.18 | 1 | 3 / 9 | 2.43, 0.57, 0 |
-# | tube robust NMPC | 3 | 1.054 m | 0.43 | 0.40 | 0.57 | 0.46 | 1 / 3 | 1, 0, 0 |
-# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | 11.6 | 11.4 | 12.4 | 12.5 | - (6.0 iterations) | - |
-# | CasADi + IPOPT (the full NLP) | 10 | 0.112 m | 36.7 | 34.7 | 43.5 | 39.6 | - (6.3 iterations) | - |
-# | Cannon et al. | 3 | 0.244 m | 49.7 | 49.2 | 53.7 | 53.5 | 4 / 12 | 0, 0, 4 |
+# | plain NMPC (14) | 3 | 1.054 m | 0.33 | 0.32 | 0.48 | 0.39 | 1 / 3 | 1, 0, 0 |
+# | plain NMPC (14) | 5 | 0.800 m | 0.44 | 0.40 | 0.63 | 0.51 | 1 / 5 | 1, 0, 0 |
+# | plain NMPC (14) | 10 | 0.384 m | 0.95 | 0.89 | 1.23 | 1.12 | 1 / 10 | 1, 0, 0 |
+# | plain NMPC (14) | 15 | 0.173 m | 1.58 | 1.44 | 2.09 | 1.86 | 1 / 15 | 1, 0, 0 |
+# | plain NMPC (14) | 20 | 0.204 m | 2.06 | 1.78 | 2.67 | 2.43 | 1 / 20 | 1, 0, 0 |
+# | iterated robust NMPC, 1 pass | 3 | 1.054 m | 0.43 | 0.41 | 0.65 | 0.51 | 1 / 3 | 1, 0, 0 |
+# | iterated robust NMPC, 2 passes | 3 | 0.240 m | 0.59 | 0.57 | 0.85 | 0.70 | 2 / 6 | 2, 0, 0 |
+# | iterated robust NMPC, 3 passes (Algorithm 2) | 3 | 0.236 m | 0.85 | 0.79 | 1.24 | 1 | 3 / 9 | 2.43, 0.57, 0 |
+# | tube robust NMPC | 3 | 1.054 m | 0.40 | 0.38 | 0.63 | 0.47 | 1 / 3 | 1, 0, 0 |
+# | CasADi + IPOPT (the full NLP) | 3 | 0.244 m | 14.2 | 13.3 | 17.0 | 16.7 | - (6.0 iterations) | - |
+# | CasADi + IPOPT (the full NLP) | 10 | 0.112 m | 44.3 | 41.9 | 52.4 | 52.1 | - (6.3 iterations) | - |
+# | Cannon et al. | 3 | 0.244 m | 61.3 | 56.5 | 77.8 | 72.1 | 4 / 12 | 0, 0, 4 |
 #
 # The robust controllers linearize one rollout per pass; the reported tube (20) of the applied sequence
 # (`docs/design.md`, decision 9) comes with the fast route's one compiled call.
@@ -234,17 +234,18 @@ display(figures.sec53_cost_figure(sec53))
 #   match the iterated controller (the rule above: RMS within 2 %). The iterated controller stopped after
 #   one pass is plain NMPC (the same 1.054 m: at a first pass (15) and (21) do not bind); the second pass is
 #   what gains the factor, the third adds 2 % of accuracy.
-# - **The cost half holds too, now.** With the paper's three passes the iterated step at $N = 3$ costs 0.71
+# - **The cost half holds too, now.** With the paper's three passes the iterated step at $N = 3$ costs 0.54
 #   times plain NMPC at $N = 15$ in this run (mean CPU; 3.9 times before the fast route of issue 19;
-#   `benchmarks/bench_speed.py`, which times each controller alone, finds 0.73-0.74): three rollouts with their
-#   Jacobians, three QPs of 12 variables and, at 19 % of its passes, a cone program on the same 12 inputs,
-#   against one rollout of 15 stages and one QP of 60 variables. Stopped after two passes, as the paper
-#   suggests it could be, it flies 0.240 m, within the 2 % of the three-pass controller, at 0.49 times plain
-#   NMPC $N = 15$'s cost. Plain NMPC at $N = 15$ is still more accurate (0.173 m).
-# - **Against the full NLP it holds clearly**: IPOPT at $N = 3$ (same accuracy, 0.244 m) costs 12.5 times the
-#   iterated step (16-17 times in `bench_speed.py`'s runs, which time each controller alone; the lockstep run
-#   of twelve controllers leaves every one of them with colder caches).
-# - **Cannon et al.'s algorithm is 53 times dearer, not "three or four"**: its tube adds $N n_x = 36$
+#   `benchmarks/bench_speed.py`, which times each controller alone, finds 0.50): three rollouts with their
+#   Jacobians, three QPs of 12 variables (here settled by their minimizer without the input box, which never
+#   binds in Sec. 5.1) and, at 19 % of its passes, a cone program on the same 12 inputs, against one rollout
+#   of 15 stages and one QP of 60 variables. Stopped after two passes, as the paper suggests it could be, it
+#   flies 0.240 m, within the 2 % of the three-pass controller, at 0.37 times plain NMPC $N = 15$'s cost.
+#   Plain NMPC at $N = 15$ is still more accurate (0.173 m).
+# - **Against the full NLP it holds clearly**: IPOPT at $N = 3$ (same accuracy, 0.244 m) costs 16.7 times the
+#   iterated step (27 times in `bench_speed.py`'s run, which times each controller alone; the lockstep run
+#   of twelve controllers leaves every one of them with colder caches, which the small steps feel most).
+# - **Cannon et al.'s algorithm is 72 times dearer, not "three or four"**: its tube adds $N n_x = 36$
 #   second-order cones that bind at every solve, so each of its 4 passes is a cone program for Clarabel (no
 #   pass is settled by the QP).
 #

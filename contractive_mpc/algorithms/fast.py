@@ -18,11 +18,11 @@ the lessons' shortened runs).
 What it does
 ------------
 A pass is then: the rollout Jacobians (the same function, the same bits), one call of the
-compiled pass function (:mod:`~contractive_mpc.fastpath.passdata`), DAQP on the 12-variable
-box QP, the cone checks, and where a cone is violated the certified cone solve on the
-condensed inputs (:mod:`~contractive_mpc.fastpath.conesolve`). Where its certificate fails
-the pass is solved by the cvxpy path (Clarabel on the whole problem): :attr:`PassOutcome.path`
-is ``"qp"``, ``"sqp"`` (the certified cone solve) or ``"socp"`` (Clarabel).
+compiled pass function (:mod:`~contractive_mpc.fastpath.passdata`), the 12-variable box QP (its
+minimizer without the box where that lies inside it, else DAQP), the cone checks, and where a cone
+is violated the certified cone solve on the condensed inputs (:mod:`~contractive_mpc.fastpath.conesolve`).
+Where its certificate fails the pass is solved by the cvxpy path (Clarabel on the whole problem):
+:attr:`PassOutcome.path` is ``"qp"``, ``"sqp"`` (the certified cone solve) or ``"socp"`` (Clarabel).
 
 The cvxpy objects are kept as the cvxpy path leaves them, written when they are read
 (:class:`~.base.SyncedAttribute`: ``ctrl.du``, ``ctrl.problem``, ``ctrl.constraints``,

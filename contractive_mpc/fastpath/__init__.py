@@ -9,7 +9,7 @@
   certified by its KKT conditions;
 * :mod:`.tubefunction`: the reported tube of decision 9 (the prediction under the applied sequence and the
   tube (20) along it) from one compiled call;
-* :mod:`.fastpass`: one pass: the data, DAQP on the box QP, the cone checks, the cone solve.
+* :mod:`.fastpass`: one pass: the data, the box QP (its free minimizer, else DAQP), the cone checks, the cone solve.
 
 ``contractive_mpc.algorithms.fast`` puts it behind ``ConvexController.solve_pass`` (decision 17).
 """
