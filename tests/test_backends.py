@@ -171,6 +171,16 @@ def test_solver_options_are_checked_when_the_controller_is_built(model, climb, s
         make("tube" if solver != "DAQP" else "plain", model, climb, solver=solver, solver_options=options)
 
 
+def test_qp_solver_options_that_no_screening_would_use_are_refused_when_the_controller_is_built(model, climb):
+    """Options of the screening QP are refused where no screening runs, instead of being dropped in silence."""
+    with pytest.raises(InvalidInputError, match="qp_solver_options.*named without qp_solver"):
+        make("contractive", model, climb, solver="SCS", qp_solver_options={"primal_tol": 1e-8})
+    with pytest.raises(InvalidInputError, match="qp_solver_options.*no cone constraint.*solver_options"):
+        make("plain", model, climb, qp_solver_options={"primal_tol": 1e-8})
+    screened = make("contractive", model, climb, solver="SCS", qp_solver="DAQP", qp_solver_options={"primal_tol": 1e-8})
+    assert screened.qp_solver == "DAQP"  # where the screening runs, they are its solver's
+
+
 def test_the_solver_cannot_be_changed_after_construction(model, climb):
     ctrl = make("plain", model, climb)
     with pytest.raises(cm.ContractiveMPCError, match="fixed when the controller is built"):

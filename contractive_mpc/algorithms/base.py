@@ -241,7 +241,8 @@ class ConvexController:
     solver, qp_solver : str or None, optional
         The solver of the whole problem and of the QP-first screening (module docstring).
     solver_options, qp_solver_options : dict, optional
-        Their settings by name, over the package's defaults; checked now.
+        Their settings by name, over the package's defaults; checked now (``qp_solver_options``
+        refused where no screening runs, which would leave them unused).
     backend : {"auto", "direct", "cvxpy"}, optional
         How the problem reaches its solver (module docstring).
     warm_start : {"paper", "hover"}, optional
@@ -560,6 +561,12 @@ class ConvexController:
                        if not all(is_linear_constraint(c) for c in group)]
         checks = [self._cone_check(label) for label in cone_labels]
         self._solver, self._qp_solver = self._resolve_solvers(bool(checks))
+        if self._qp_solver_options and self._qp_solver is None:  # they would be ignored: say so before any work
+            why = (f"solver {self._solver!r} is named without qp_solver, so no QP-first screening runs (name "
+                   "qp_solver too)" if checks else
+                   f"{type(self).__name__} has no cone constraint, so its QP is solved by the solver itself (pass "
+                   "them as solver_options)")
+            raise InvalidInputError(f"qp_solver_options: expected none here: {why}")
         self._backend_impl = make_backend(self._problem, checks, solver=self._solver, qp_solver=self._qp_solver,
                                           solver_options=self._solver_options,
                                           qp_solver_options=self._qp_solver_options, backend=self._backend_choice)
