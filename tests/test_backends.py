@@ -309,3 +309,23 @@ def test_the_numpy_twins_of_15_and_21_equal_their_cvxpy_expressions_at_recorded_
                 else:
                     assert violation > 0, (label, k)
     assert run.summary()["qp_share"] < 1  # the recorded states include instants where a cone needed the cone solver
+
+
+def test_a_cone_of_yours_with_a_variable_of_its_own_is_screened_without_a_crash():
+    """A cone group whose epigraph variable only the group has (the QP without it leaves that variable unset) is
+    "not held" at the QP point until a solve of the whole problem has given the variable a value (a value that
+    then certifies the group wherever it holds with it); the closed loop flies, keeps the constraint, and is the
+    closed loop of the problem solved without screening, to 1e-5."""
+    sc = climb_forward_land(0)
+    model = cm.DiscreteModel(cm.Quadcopter())
+    runs = {}
+    for qp_solver in ("DAQP", None):
+        ctrl = cm.TubeRobustNMPC(model, sc.Q, sc.R, solver="CLARABEL", qp_solver=qp_solver)
+        t = cp.Variable(name="t")
+        ctrl.add_constraint("roll cone", lambda p, t=t: [cp.norm(p.x[1:, 6]) <= t, t <= 0.05])
+        runs[qp_solver] = simulate(ctrl, sc, n_steps=30)
+    screened, whole = runs["DAQP"], runs[None]
+    assert screened.completed and screened.fallback.sum() == 0, screened.error
+    assert screened.solve_path[0] == "socp"  # t has no value before the first whole solve
+    assert np.abs(screened.x[1:, 6]).max() <= 0.05 + 1e-6
+    np.testing.assert_allclose(screened.x, whole.x, atol=1e-5)

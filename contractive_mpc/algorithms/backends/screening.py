@@ -70,6 +70,10 @@ def generic_check(label: str, constraints: Sequence[cp.Constraint]) -> ConeCheck
 
     def holds() -> bool:
         for con in constraints:
+            if any(v.value is None for v in con.variables()):
+                # A variable that only this group has (an epigraph of yours): the QP left it unset, so the QP
+                # cannot say the group holds; the whole problem decides.
+                return False
             rhs = con.args[-1].value
             scale = 1.0 + (float(np.max(np.abs(rhs))) if rhs is not None else 0.0)
             if float(np.max(con.violation())) > SCREEN_RTOL * scale:
