@@ -365,9 +365,12 @@ def test_a_line_cut_short_by_a_crash_is_skipped_and_its_case_runs_again(tmp_path
 
 
 def test_the_command_stops_on_ctrl_c_prints_how_to_resume_and_resumes(tmp_path):
+    # Enough cases that the run cannot end between the first result line and the signal (with 8, a fast
+    # plain NMPC case took less than the poll and the signal's delivery, and the run sometimes finished first).
+    n_cases = 24
     out = tmp_path / "cli"
-    argv = ["compare", "--fast", "--algorithms", "plain", "--seeds", "8", "--jobs", "1", "--no-plot", "--quiet",
-            "--out", str(out)]
+    argv = ["compare", "--fast", "--algorithms", "plain", "--seeds", str(n_cases), "--jobs", "1", "--no-plot",
+            "--quiet", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen([sys.executable, "-m", "contractive_mpc", *argv], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -383,14 +386,14 @@ def test_the_command_stops_on_ctrl_c_prints_how_to_resume_and_resumes(tmp_path):
     resume_line = stderr.strip().splitlines()[-1].strip()
     assert resume_line.startswith("python -m contractive_mpc compare --fast") and resume_line.endswith("--resume")
     finished = len(result_lines(out))
-    assert 1 <= finished < 8
+    assert 1 <= finished < n_cases
 
     parser = argparse.ArgumentParser(prog="python -m contractive_mpc")
     add_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args([*argv, "--resume"])
     assert args.func(args) == 0
-    assert len(result_lines(out)) == 8
-    cmp.compare(["plain"], seeds=list(range(8)), n_steps=FAST, out=tmp_path / "whole")
+    assert len(result_lines(out)) == n_cases
+    cmp.compare(["plain"], seeds=list(range(n_cases)), n_steps=FAST, out=tmp_path / "whole")
     assert table_without_timings(out) == table_without_timings(tmp_path / "whole")
 
 

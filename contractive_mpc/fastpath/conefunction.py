@@ -98,11 +98,12 @@ def build_cone_function(N: int, nx: int, nu: int, nd: int) -> ca.Function:
     # a'p = beta, p = -W^{-1}(q + l a) and l = -(beta + a'W^{-1}q) / (a'W^{-1}a). It is the solution where it
     # keeps the box and the other row and l >= 0 (the subproblem's KKT conditions): its margin, the least of
     # these, is >= 0 (NaN where W is not positive definite); the caller uses DAQP otherwise (conesolve.solve).
-    inv = -cholesky_solve_function(n, 3)(W, ca.horzcat(grad_J, grad_J, grad_delta))  # W^{-1} (q, a15, a21)
+    # W^{-1} (q, a21); the row of (15) is q = grad J itself, so W^{-1} a15 = W^{-1} q.
+    inv = -cholesky_solve_function(n, 2)(W, ca.horzcat(grad_J, grad_delta))
     Wq = inv[:, 0]
     candidates = []
-    for a_on, w_on, beta_on, a_off, beta_off in ((grad_J, inv[:, 1], b15 - J, grad_delta, b21 - J_delta),
-                                                 (grad_delta, inv[:, 2], b21 - J_delta, grad_J, b15 - J)):
+    for a_on, w_on, beta_on, a_off, beta_off in ((grad_J, Wq, b15 - J, grad_delta, b21 - J_delta),
+                                                 (grad_delta, inv[:, 1], b21 - J_delta, grad_J, b15 - J)):
         lam = -(beta_on + ca.dot(a_on, Wq)) / ca.dot(a_on, w_on)
         step = -Wq - lam * w_on
         margin = ca.mmin(ca.vertcat(lam, step - (lower - y), (upper - y) - step, beta_off - ca.dot(a_off, step)))
